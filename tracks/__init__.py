@@ -1,0 +1,60 @@
+"""Track geometry: layouts, centrelines, projection, speed profiles, road meshes, loaders.
+
+Pure numpy/scipy: no MuJoCo, no Rerun.
+"""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+
+from .centreline import Centreline, wrap_angle
+from .errors import InputError, InputWarning
+from .loaders import load_tumftm_csv, self_intersection
+from .mesh import MeshPart, RoadMesh, road_mesh, triangle_areas
+from .projection import Projection, TrackProjector
+from .segments import Layout, Segment, arc, clothoid, corner, gaydon_layout, straight
+from .speed import SpeedLimits, SpeedProfile, speed_profile
+
+__all__ = [
+    "Centreline", "InputError", "InputWarning", "Layout", "MeshPart", "Projection",
+    "RoadMesh", "Segment", "SpeedLimits", "SpeedProfile", "TrackProjector", "arc",
+    "builtin_tracks", "clothoid", "corner", "data_path", "gaydon", "gaydon_layout",
+    "load_track", "load_tumftm_csv", "road_mesh", "self_intersection", "speed_profile",
+    "straight", "triangle_areas", "wrap_angle",
+]
+
+
+def data_path(name: str) -> Path:
+    """Path of a file shipped in ``tracks/data``."""
+    return Path(str(resources.files("tracks") / "data" / name))
+
+
+def gaydon(spacing: float = 0.5) -> Centreline:
+    """The default track: the Gaydon-like route of TRACK.md."""
+    return gaydon_layout().centreline(spacing)
+
+
+def builtin_tracks() -> dict[str, str]:
+    """Track names known without a path: ``gaydon`` and the shipped circuits, by lower-case
+    file stem (e.g. ``brandshatch``)."""
+    names = {"gaydon": "gaydon"}
+    for entry in sorted((resources.files("tracks") / "data").iterdir()):
+        if entry.name.endswith(".csv"):
+            names[entry.name[:-4].lower()] = entry.name
+    return names
+
+
+def load_track(spec: str, *, max_curvature: float | None = None, **kwargs) -> Centreline:
+    """A track by name (``gaydon``, ``brandshatch``, …) or by path to a TUMFTM CSV file."""
+    known = builtin_tracks()
+    key = spec.lower().replace("-", "").replace("_", "")
+    if spec == "gaydon":
+        return gaydon()
+    if key in known and not spec.endswith(".csv"):
+        return load_tumftm_csv(data_path(known[key]), max_curvature=max_curvature,
+                               name=Path(known[key]).stem, **kwargs)
+    if spec.endswith(".csv") or "/" in spec:
+        return load_tumftm_csv(spec, max_curvature=max_curvature, **kwargs)
+    raise InputError("track", f"unknown track {spec!r}; known: {', '.join(known)} "
+                     "or a path to a .csv file")

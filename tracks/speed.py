@@ -1,0 +1,110 @@
+"""The speed profile vdes(s): a lateral-acceleration limit, then acceleration and braking
+passes (TRACK.md)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .centreline import Centreline
+
+GRAVITY = 9.81
+
+
+@dataclass(frozen=True)
+class SpeedLimits:
+    """``lateral_accel`` alat (m/s²), ``accel`` and ``brake`` (m/s², positive), ``v_max``
+    and ``v_start`` (m/s). ``friction`` μ and ``friction_fraction`` cap alat at a safe
+    fraction of μ·g on slippery roads."""
+
+    v_max: float = 20.0
+    lateral_accel: float = 1.5
+    accel: float = 0.25
+    brake: float = 0.4
+    v_start: float = 10.0
+    friction: float = 1.0
+    friction_fraction: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in ("v_max", "lateral_accel", "accel", "brake", "v_start", "friction",
+                     "friction_fraction"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f"speed limit {name} must be positive, got {value}")
+
+    @property
+    def effective_lateral_accel(self) -> float:
+        return min(self.lateral_accel, self.friction_fraction * self.friction * GRAVITY)
+
+
+@dataclass(frozen=True, eq=False)
+class SpeedProfile:
+    """Desired speed at each centreline sample, and its time and lateral acceleration."""
+
+    s: np.ndarray
+    speed: np.ndarray
+    closed: bool
+    length: float
+    lateral_accel_limit: float
+
+    def at(self, s: float | np.ndarray) -> np.ndarray:
+        if self.closed:
+            s = np.mod(s, self.length)
+            return np.interp(s, np.append(self.s, self.length), np.append(self.speed,
+                                                                          self.speed[0]))
+        return np.interp(s, self.s, self.speed)
+
+    @property
+    def duration(self) -> float:
+        """Time to drive the profile once (s), trapezoidal in 1/v."""
+        ds = np.diff(np.append(self.s, self.length) if self.closed else self.s)
+        v = np.append(self.speed, self.speed[0]) if self.closed else self.speed
+        return float(np.sum(ds * 0.5 * (1.0 / v[1:] + 1.0 / v[:-1])))
+
+
+def speed_profile(track: Centreline, limits: SpeedLimits | None = None) -> SpeedProfile:
+    """vlim(s) = min(vmax, √(alat/|κ|)), then a forward pass limiting acceleration and a
+    backward pass limiting braking (v² changes by at most 2 a Δs). A closed loop is
+    swept three times so that the profile is periodic; an open one starts at ``v_start``.
+    """
+    limits = limits or SpeedLimits()
+    alat = limits.effective_lateral_accel
+    kappa = np.abs(track.curvature)
+    vlim = np.minimum(limits.v_max, np.sqrt(alat / np.maximum(kappa, 1e-12)))
+    n = track.size
+    if track.closed:
+        ds = np.diff(np.append(track.s, track.length))
+        reps = 3
+        v = np.tile(vlim, reps)
+        step = np.tile(ds, reps)
+        v = _forward(v, step, limits.accel)
+        v = _backward(v, step, limits.brake)
+        v = _forward(v, step, limits.accel)
+        speed = np.minimum(v[n:2 * n], vlim)
+    else:
+        ds = np.diff(track.s)
+        v = vlim.copy()
+        v[0] = min(v[0], limits.v_start)
+        v = _forward(v, ds, limits.accel)
+        v = _backward(v, ds, limits.brake)
+        speed = v
+    return SpeedProfile(track.s.copy(), speed, track.closed, track.length, alat)
+
+
+def _forward(v: np.ndarray, ds: np.ndarray, accel: float) -> np.ndarray:
+    out, step, m = v.tolist(), ds.tolist(), len(ds)
+    for i in range(1, len(out)):
+        cap = (out[i - 1] ** 2 + 2.0 * accel * step[(i - 1) % m]) ** 0.5
+        if out[i] > cap:
+            out[i] = cap
+    return np.asarray(out)
+
+
+def _backward(v: np.ndarray, ds: np.ndarray, brake: float) -> np.ndarray:
+    out, step, m = v.tolist(), ds.tolist(), len(ds)
+    for i in range(len(out) - 2, -1, -1):
+        cap = (out[i + 1] ** 2 + 2.0 * brake * step[i % m]) ** 0.5
+        if out[i] > cap:
+            out[i] = cap
+    return np.asarray(out)
