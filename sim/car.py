@@ -1,0 +1,173 @@
+"""The car in a compiled scene: reading its state from qpos/qvel and applying commands."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from .scene import FRONT, WHEELS
+
+
+@dataclass(frozen=True)
+class VehicleState:
+    """The car's state in ISO 8855 terms, read from qpos/qvel (never from derived fields,
+    which are one physics step stale after ``mj_step``).
+
+    ``x``, ``y`` CG position (m); ``yaw`` ψ (rad); ``vx``, ``vy`` body-frame velocity at the
+    CG (m/s); ``yaw_rate`` rz (rad/s); ``steering`` applied front road-wheel angle δf
+    (rad, mean of the two wheels); ``lateral_accel`` ay in the body frame (m/s²);
+    ``wheel_speeds`` spin rates fl, fr, rl, rr (rad/s); ``roll``, ``pitch`` (rad).
+    """
+
+    x: float
+    y: float
+    z: float
+    yaw: float
+    roll: float
+    pitch: float
+    vx: float
+    vy: float
+    yaw_rate: float
+    steering: float
+    lateral_accel: float
+    wheel_speeds: tuple[float, float, float, float]
+
+
+@dataclass(frozen=True)
+class CarGeometry:
+    """What the controllers and the tyre model need to know of the compiled car."""
+
+    mass: float
+    yaw_inertia: float
+    lf: float
+    lr: float
+    track_width: float
+    wheel_radius: float
+    steer_limit: float
+
+    @property
+    def wheelbase(self) -> float:
+        return self.lf + self.lr
+
+
+class Car:
+    """Named access to one car in a compiled model (dm_control's habit: indices resolved
+    once, physics state kept in MjData)."""
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData):
+        self.model, self.data = model, data
+        chassis = model.joint("chassis")
+        self._qpos = int(chassis.qposadr[0])
+        self._qvel = int(chassis.dofadr[0])
+        self._steer_q = [int(model.joint(f"steer_{w}").qposadr[0]) for w in FRONT]
+        self._spin_v = [int(model.joint(f"spin_{w}").dofadr[0]) for w in WHEELS]
+        self._steer_act = [int(model.actuator(f"steer_{w}").id) for w in FRONT]
+        self._wheel_act = [int(model.actuator(f"wheel_{w}").id) for w in WHEELS]
+        self.geometry = self._measure_geometry()
+
+    def _measure_geometry(self) -> CarGeometry:
+        m = self.model
+        d = mujoco.MjData(m)
+        mujoco.mj_forward(m, d)
+        chassis = m.body("chassis").id
+        com = d.subtree_com[chassis]
+        front = np.mean([d.xpos[m.body(f"wheel_{w}").id] for w in FRONT], axis=0)
+        rear = np.mean([d.xpos[m.body(f"wheel_{w}").id] for w in ("rl", "rr")], axis=0)
+        left = d.xpos[m.body("wheel_fl").id]
+        right = d.xpos[m.body("wheel_fr").id]
+        # Yaw inertia of the whole car about its CG, from the composite rigid-body inertia.
+        izz = 0.0
+        for b in range(1, m.nbody):
+            if m.body_rootid[b] != chassis:
+                continue
+            r = d.xipos[b] - com
+            rot = d.ximat[b].reshape(3, 3)
+            inertia = rot @ np.diag(m.body_inertia[b]) @ rot.T
+            izz += inertia[2, 2] + m.body_mass[b] * (r[0] ** 2 + r[1] ** 2)
+        tyre = m.geom("tyre_fl")
+        steer_range = m.jnt_range[m.joint("steer_fl").id]
+        return CarGeometry(
+            mass=float(m.body_subtreemass[chassis]),
+            yaw_inertia=float(izz),
+            lf=float(front[0] - com[0]),
+            lr=float(com[0] - rear[0]),
+            track_width=float(np.linalg.norm(left - right)),
+            wheel_radius=float(tyre.size[0]),
+            steer_limit=float(min(abs(steer_range[0]), abs(steer_range[1]))),
+        )
+
+    # -- state ---------------------------------------------------------------------------
+    def state(self) -> VehicleState:
+        q, v, a = self.data.qpos, self.data.qvel, self.data.qacc
+        i, j = self._qpos, self._qvel
+        qw, qx, qy, qz = q[i + 3], q[i + 4], q[i + 5], q[i + 6]
+        # Body axes in world coordinates (columns of the rotation matrix).
+        r00 = 1 - 2 * (qy * qy + qz * qz)
+        r10 = 2 * (qx * qy + qw * qz)
+        r20 = 2 * (qx * qz - qw * qy)
+        r01 = 2 * (qx * qy - qw * qz)
+        r11 = 1 - 2 * (qx * qx + qz * qz)
+        r21 = 2 * (qy * qz + qw * qx)
+        r22 = 1 - 2 * (qx * qx + qy * qy)
+        wx, wy, wz = v[j], v[j + 1], v[j + 2]
+        ax, ay, az = a[j], a[j + 1], a[j + 2]
+        steer = 0.5 * (q[self._steer_q[0]] + q[self._steer_q[1]])
+        s = self._spin_v
+        return VehicleState(
+            x=float(q[i]), y=float(q[i + 1]), z=float(q[i + 2]),
+            yaw=math.atan2(r10, r00),
+            roll=math.atan2(r21, r22),
+            pitch=-math.asin(max(-1.0, min(1.0, r20))),
+            vx=float(r00 * wx + r10 * wy + r20 * wz),
+            vy=float(r01 * wx + r11 * wy + r21 * wz),
+            yaw_rate=float(v[j + 5]),
+            steering=float(steer),
+            lateral_accel=float(r01 * ax + r11 * ay + r21 * az),
+            wheel_speeds=(float(v[s[0]]), float(v[s[1]]), float(v[s[2]]), float(v[s[3]])),
+        )
+
+    # -- commands ------------------------------------------------------------------------
+    def ackermann(self, steering: float) -> tuple[float, float]:
+        """Left and right road-wheel angles for a centre road-wheel angle δ (Ackermann)."""
+        g = self.geometry
+        t = math.tan(steering)
+        half = 0.5 * g.track_width
+        left = math.atan(g.wheelbase * t / (g.wheelbase - half * t))
+        right = math.atan(g.wheelbase * t / (g.wheelbase + half * t))
+        return left, right
+
+    def set_steering(self, steering: float) -> None:
+        left, right = self.ackermann(steering)
+        ctrl = self.data.ctrl
+        ctrl[self._steer_act[0]] = left
+        ctrl[self._steer_act[1]] = right
+
+    def set_torque(self, torque: float, brake_front_share: float = 0.6) -> None:
+        """Drive (> 0, rear wheels) or brake (< 0, all wheels, ``brake_front_share`` at the
+        front) with a total wheel torque (N·m)."""
+        ctrl = self.data.ctrl
+        fl, fr, rl, rr = self._wheel_act
+        if torque >= 0:
+            ctrl[fl] = ctrl[fr] = 0.0
+            ctrl[rl] = ctrl[rr] = 0.5 * torque
+        else:
+            front = 0.5 * brake_front_share * torque
+            rear = 0.5 * (1.0 - brake_front_share) * torque
+            ctrl[fl] = ctrl[fr] = front
+            ctrl[rl] = ctrl[rr] = rear
+
+    def place(self, x: float, y: float, yaw: float, speed: float) -> None:
+        """Put the car at rest height on the ground at (x, y) heading ``yaw``, rolling at
+        ``speed`` (m/s) with its wheels spinning to match."""
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        i, j = self._qpos, self._qvel
+        d.qpos[i:i + 3] = (x, y, m.qpos0[i + 2])
+        d.qpos[i + 3:i + 7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+        d.qvel[j:j + 3] = (speed * math.cos(yaw), speed * math.sin(yaw), 0.0)
+        for k in self._spin_v:
+            d.qvel[k] = speed / self.geometry.wheel_radius
+        mujoco.mj_forward(m, d)

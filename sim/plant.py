@@ -1,0 +1,74 @@
+"""The plant: the compiled scene, the car, its tyres and aerodynamic drag, stepped in C."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+
+import tracks
+
+from .car import Car, VehicleState
+from .scene import SceneSettings, build_scene
+from .tyres import TyreModel, TyreSettings
+
+DRAG_AREA = 0.7  # Cd·A (m²) of a mid-size saloon
+ROLLING_TORQUE = 16.0  # per wheel, the spin joints' frictionloss (N·m)
+
+
+@dataclass(frozen=True)
+class PlantSettings:
+    scene: SceneSettings = SceneSettings()
+    tyres: TyreSettings = TyreSettings()
+    drag_area: float = DRAG_AREA
+
+
+class Plant:
+    """One simulated car. ``advance`` holds the commands over a control period."""
+
+    def __init__(self, track: tracks.Centreline | None, settings: PlantSettings):
+        self.settings = settings
+        self.model, self.data = build_scene(track, settings.scene)
+        self.car = Car(self.model, self.data)
+        self.tyres = TyreModel(self.model, self.data, settings.tyres)
+        self._chassis = self.model.body("chassis").id
+        self.timestep = settings.scene.timestep
+        if settings.tyres.mode == "scheduled":
+            from .identify import calibrate_tyres  # needs the plant: import here
+
+            calibrate_tyres(self)
+
+    @property
+    def rolling_torque(self) -> float:
+        return 4 * ROLLING_TORQUE
+
+    def place(self, x: float, y: float, yaw: float, speed: float) -> None:
+        self.car.place(x, y, yaw, speed)
+
+    def state(self) -> VehicleState:
+        return self.car.state()
+
+    def advance(self, steering: float, torque: float, mu: tuple[float, float, float, float],
+                nstep: int) -> None:
+        """Apply commands and tyre settings, then run ``nstep`` physics steps."""
+        state_vx = self._forward_speed()
+        self.tyres.update(state_vx, mu)
+        self.car.set_steering(steering)
+        self.car.set_torque(torque)
+        self._apply_drag()
+        mujoco.mj_step(self.model, self.data, nstep=nstep)
+
+    def _forward_speed(self) -> float:
+        q, v = self.data.qpos, self.data.qvel
+        qw, qz = q[3], q[6]
+        yaw = math.atan2(2 * qw * qz, 1 - 2 * qz * qz)
+        return v[0] * math.cos(yaw) + v[1] * math.sin(yaw)
+
+    def _apply_drag(self) -> None:
+        v = self.data.qvel
+        vx, vy = v[0], v[1]
+        speed = math.hypot(vx, vy)
+        k = 0.5 * 1.2 * self.settings.drag_area * speed
+        force = self.data.xfrc_applied[self._chassis]
+        force[0], force[1] = -k * vx, -k * vy
