@@ -1,0 +1,122 @@
+"""Reference-model design and its schedule over speed.
+
+At each speed: LQR state feedback K0 (u = K0 x), Am = A + B K0; feedforward
+KR0 = −(Cη Am⁻¹ E)/(Cη Am⁻¹ B) so that ηe settles to zero on constant curvature;
+Bm = B KR0 + E; the Lyapunov matrix P of Amᵀ P + P Am = −QL and Ce = Bᵀ P; the exact
+zero-order-hold discretisation (Φ, Γ) of ẋm = Am xm + Bm κref at the controller period.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+from scipy.linalg import expm, solve_continuous_are, solve_continuous_lyapunov
+
+from .model import VehicleParams, lateral_model
+
+
+@dataclass(frozen=True)
+class DesignWeights:
+    """LQR weights Qc (diagonal, per state; the 5th only with an actuator state) and Rc,
+    and the Lyapunov weight QL = ``lyapunov_weight`` · I."""
+
+    state: tuple[float, ...] = (0.0, 1.0, 2.0, 20.0, 0.0)
+    input: float = 50.0
+    lyapunov_weight: float = 1.0
+
+
+@dataclass(frozen=True, eq=False)
+class ReferenceDesign:
+    speed: float
+    A: np.ndarray
+    B: np.ndarray
+    E: np.ndarray
+    K0: np.ndarray
+    KR0: float
+    Am: np.ndarray
+    Bm: np.ndarray
+    P: np.ndarray
+    Ce: np.ndarray
+
+
+def design(p: VehicleParams, vx: float, w: DesignWeights | None = None) -> ReferenceDesign:
+    w = w or DesignWeights()
+    A, B, E = lateral_model(p, vx)
+    n = p.state_size
+    Q = np.diag(np.asarray(w.state[:n], dtype=float))
+    Bc = B.reshape(n, 1)
+    S = solve_continuous_are(A, Bc, Q, np.array([[w.input]]))
+    K0 = -(Bc.T @ S).ravel() / w.input
+    Am = A + np.outer(B, K0)
+    c_eta = np.zeros(n)
+    c_eta[2] = 1.0
+    KR0 = float(-(c_eta @ np.linalg.solve(Am, E)) / (c_eta @ np.linalg.solve(Am, B)))
+    Bm = B * KR0 + E
+    P = solve_continuous_lyapunov(Am.T, -w.lyapunov_weight * np.eye(n))
+    Ce = B @ P
+    return ReferenceDesign(vx, A, B, E, K0, KR0, Am, Bm, P, Ce)
+
+
+class DesignSchedule:
+    """Designs tabulated on a speed grid, linearly interpolated in between (and held at
+    the ends). Everything a controller tick needs is packed in one row per speed, so one
+    interpolation gives K0, KR0, Ce, Φ, Γ at once."""
+
+    def __init__(self, p: VehicleParams, period: float, weights: DesignWeights | None = None,
+                 speeds: np.ndarray | None = None):
+        self.params, self.period = p, period
+        self.weights = weights or DesignWeights()
+        self.speeds = np.arange(2.0, 40.01, 0.5) if speeds is None else np.asarray(speeds)
+        n = p.state_size
+        self.n = n
+        rows = [self._row(design(p, float(v), self.weights), period) for v in self.speeds]
+        self.table = np.array(rows)
+        self.slopes = np.diff(self.table, axis=0) / np.diff(self.speeds)[:, None]
+        self._v0, self._dv = float(self.speeds[0]), float(self.speeds[1] - self.speeds[0])
+        self._uniform = bool(np.allclose(np.diff(self.speeds), self._dv))
+        # Slices into a packed row.
+        self.sl_K0 = slice(0, n)
+        self.sl_KR0 = n
+        self.sl_Ce = slice(n + 1, 2 * n + 1)
+        self.sl_Phi = slice(2 * n + 1, 2 * n + 1 + n * n)
+        self.sl_Gamma = slice(2 * n + 1 + n * n, 3 * n + 1 + n * n)
+
+    @staticmethod
+    def _row(d: ReferenceDesign, period: float) -> np.ndarray:
+        n = len(d.B)
+        aug = np.zeros((n + 1, n + 1))
+        aug[:n, :n], aug[:n, n] = d.Am, d.Bm
+        zoh = expm(aug * period)
+        return np.concatenate([d.K0, [d.KR0], d.Ce, zoh[:n, :n].ravel(), zoh[:n, n]])
+
+    def row(self, vx: float, out: np.ndarray) -> np.ndarray:
+        """Interpolated packed row at speed ``vx`` written into ``out``."""
+        if self._uniform:
+            f = (vx - self._v0) / self._dv
+            i = int(f)
+            if i < 0:
+                i, f = 0, 0.0
+            elif i >= len(self.speeds) - 1:
+                i, f = len(self.speeds) - 2, float(len(self.speeds) - 2) + 1.0
+            dv = (f - i) * self._dv
+        else:  # pragma: no cover - default grids are uniform
+            i = int(np.clip(np.searchsorted(self.speeds, vx) - 1, 0, len(self.speeds) - 2))
+            dv = min(max(vx, self.speeds[0]), self.speeds[-1]) - self.speeds[i]
+        np.multiply(self.slopes[i], dv, out=out)
+        out += self.table[i]
+        return out
+
+    def at(self, vx: float) -> dict[str, np.ndarray | float]:
+        """The interpolated design at ``vx``, unpacked (for inspection and tests)."""
+        row = self.row(vx, np.empty(self.table.shape[1]))
+        n = self.n
+        return {"K0": row[self.sl_K0].copy(), "KR0": float(row[self.sl_KR0]),
+                "Ce": row[self.sl_Ce].copy(), "Phi": row[self.sl_Phi].reshape(n, n).copy(),
+                "Gamma": row[self.sl_Gamma].copy()}
+
+
+@lru_cache(maxsize=32)
+def cached_schedule(p: VehicleParams, period: float, weights: DesignWeights) -> DesignSchedule:
+    return DesignSchedule(p, period, weights)

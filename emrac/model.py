@@ -1,0 +1,105 @@
+"""The controller's nominal lateral path-tracking model (linear single-track + kinematics).
+
+State x = [vy, rz, ηe, Δψ, δa]ᵀ: lateral velocity at the CG (m/s), yaw rate (rad/s), lateral
+position error (m), heading error (rad), steering-actuator state (rad). Input u = δf,des
+(road-wheel angle, rad); reference r = κref (1/m). ẋ = A(vx) x + B u + E κref.
+
+The model holds the thesis's assumptions: linear tyres (no saturation) and small angles;
+the path kinematics η̇e = vy + vx Δψ, Δψ̇ = rz − vx κref.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+ACTUATOR_MODELS = ("lag", "pade", "none")
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """Nominal vehicle parameters the controller designs with (SI units).
+
+    ``mass`` m (kg); ``yaw_inertia`` Iz (kg·m²); ``lf``, ``lr`` CG to front/rear axle (m);
+    ``cornering_stiffness_front``/``_rear`` Cf, Cr per axle (N/rad);
+    ``actuator_time_constant`` τsa (s) with ``actuator_model`` "lag" (δ̇a = (u − δa)/τsa),
+    "pade" (first-order Padé of a pure delay τsa) or "none" (τsa ignored, state dropped);
+    ``steer_limit`` δmax (rad); ``steer_rate_limit`` (rad/s).
+    """
+
+    mass: float = 1600.0
+    yaw_inertia: float = 2700.0
+    lf: float = 1.2
+    lr: float = 1.6
+    cornering_stiffness_front: float = 140e3
+    cornering_stiffness_rear: float = 140e3
+    actuator_time_constant: float = 0.1
+    actuator_model: str = "lag"
+    steer_limit: float = 0.5
+    steer_rate_limit: float = 1.0
+
+    def __post_init__(self) -> None:
+        positive = ("mass", "yaw_inertia", "lf", "lr", "cornering_stiffness_front",
+                    "cornering_stiffness_rear", "steer_limit", "steer_rate_limit")
+        for name in positive:
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a positive number, got {value!r}")
+        if self.actuator_model not in ACTUATOR_MODELS:
+            raise ValueError(f"actuator_model must be one of {ACTUATOR_MODELS}, "
+                             f"got {self.actuator_model!r}")
+        tau = self.actuator_time_constant
+        if not (math.isfinite(tau) and tau >= 0):
+            raise ValueError(f"actuator_time_constant must be ≥ 0, got {tau!r}")
+        if self.actuator_model != "none" and tau == 0:
+            raise ValueError("actuator_time_constant must be > 0 for the lag and Padé models "
+                             "(use actuator_model 'none' for an ideal actuator)")
+        if self.steer_limit >= math.pi / 2:
+            raise ValueError(f"steer_limit must be below π/2, got {self.steer_limit}")
+
+    @property
+    def wheelbase(self) -> float:
+        return self.lf + self.lr
+
+    @property
+    def state_size(self) -> int:
+        return 4 if self.actuator_model == "none" else 5
+
+    @property
+    def max_curvature(self) -> float:
+        """The steerable curvature tan(δmax)/L (1/m)."""
+        return math.tan(self.steer_limit) / self.wheelbase
+
+
+def lateral_model(p: VehicleParams, vx: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A(vx), B, E of the nominal model at forward speed ``vx`` (m/s, > 0)."""
+    if not vx > 0:
+        raise ValueError(f"the model needs a positive speed, got {vx}")
+    m, iz, lf, lr = p.mass, p.yaw_inertia, p.lf, p.lr
+    cf, cr = p.cornering_stiffness_front, p.cornering_stiffness_rear
+    a11 = -(cf + cr) / (m * vx)
+    a12 = -vx - (lf * cf - lr * cr) / (m * vx)
+    a21 = -(lf * cf - lr * cr) / (iz * vx)
+    a22 = -(lf**2 * cf + lr**2 * cr) / (iz * vx)
+    bv, br = cf / m, lf * cf / iz
+    n = p.state_size
+    A = np.zeros((n, n))
+    B = np.zeros(n)
+    E = np.zeros(n)
+    A[0, 0], A[0, 1], A[1, 0], A[1, 1] = a11, a12, a21, a22
+    A[2, 0], A[2, 3] = 1.0, vx  # η̇e = vy + vx Δψ
+    A[3, 1] = 1.0  # Δψ̇ = rz − vx κref
+    E[3] = -vx
+    tau = p.actuator_time_constant
+    if p.actuator_model == "none":
+        B[0], B[1] = bv, br
+    elif p.actuator_model == "lag":
+        A[0, 4], A[1, 4] = bv, br
+        A[4, 4], B[4] = -1.0 / tau, 1.0 / tau
+    else:  # Padé: δa = 2z − u with ż = (2/τ)(u − z)
+        A[0, 4], A[1, 4] = 2 * bv, 2 * br
+        A[4, 4], B[4] = -2.0 / tau, 2.0 / tau
+        B[0], B[1] = -bv, -br
+    return A, B, E

@@ -1,0 +1,55 @@
+"""The look-ahead reference-curvature planner [thesis].
+
+The look-ahead point lies on the car's longitudinal axis, ξla(vx) = clip(Tla·|vx|, ξmin,
+ξmax) ahead of the CG; ηe,la is the path's lateral offset there (perpendicular to the
+car's axis, positive to the left); dla = lr + ξla from the rear axle. The arc from the rear
+axle through the path point has curvature κref = 2 ηe,la / dla² (small-offset form) or,
+exactly, 2 ηe,la / (dla² + ηe,la²) (pure pursuit). κref is clipped to tan(δmax)/L.
+
+Default law clip(0.6·vx, 6, 30) m: the shortest measured to stay stable with 1.25× the
+nominal actuator delay on the Gaydon-like track (EMRAC.md §2).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class LookAhead:
+    """ξla(vx) = clip(``time``·|vx|, ``minimum``, ``maximum``) (s, m, m); ``exact`` picks the
+    pure-pursuit form."""
+
+    time: float = 0.6
+    minimum: float = 6.0
+    maximum: float = 30.0
+    exact: bool = False
+
+    def __post_init__(self) -> None:
+        if not (self.time > 0 and 0 < self.minimum <= self.maximum):
+            raise ValueError("look-ahead needs time > 0 and 0 < minimum ≤ maximum, got "
+                             f"{self.time}, {self.minimum}, {self.maximum}")
+
+
+class LookAheadPlanner:
+    def __init__(self, lookahead: LookAhead, lr: float, max_curvature: float):
+        self.lookahead, self.lr, self.max_curvature = lookahead, lr, max_curvature
+
+    def distance_ahead_of_cg(self, vx: float) -> float:
+        """ξla (m)."""
+        la = self.lookahead
+        return min(max(la.time * abs(vx), la.minimum), la.maximum)
+
+    def lookahead_distance(self, vx: float) -> float:
+        """dla = lr + ξla (m)."""
+        return self.lr + self.distance_ahead_of_cg(vx)
+
+    def curvature(self, lookahead_offset: float, vx: float) -> float:
+        """κref (1/m) from the path's offset ηe,la at the look-ahead point."""
+        d = self.lookahead_distance(vx)
+        if self.lookahead.exact:
+            kappa = 2.0 * lookahead_offset / (d * d + lookahead_offset * lookahead_offset)
+        else:
+            kappa = 2.0 * lookahead_offset / (d * d)
+        limit = self.max_curvature
+        return min(max(kappa, -limit), limit)

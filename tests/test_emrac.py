@@ -1,0 +1,201 @@
+"""EMRAC, its design and the planner, on a linear single-track plant (no MuJoCo)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from linear_plant import corner_profile, simulate
+
+import emrac
+from emrac import DesignSchedule, Emrac, LookAhead, LookAheadPlanner, VehicleParams, design
+
+BMW5 = VehicleParams(mass=1564, yaw_inertia=2230, lf=1.268, lr=1.620,
+                     cornering_stiffness_front=140e3, cornering_stiffness_rear=140e3)
+NOMINAL = VehicleParams()
+
+
+def planner_for(p: VehicleParams) -> LookAheadPlanner:
+    return LookAheadPlanner(LookAhead(), p.lr, p.max_curvature)
+
+
+def test_model_matrices_equal_hand_derived_values():
+    p, vx = BMW5, 20.0
+    A, B, E = emrac.lateral_model(p, vx)
+    m, iz, lf, lr, c = 1564.0, 2230.0, 1.268, 1.620, 140e3
+    expected = np.zeros((5, 5))
+    expected[0, 0] = -2 * c / (m * vx)
+    expected[0, 1] = -vx - (lf - lr) * c / (m * vx)
+    expected[1, 0] = -(lf - lr) * c / (iz * vx)
+    expected[1, 1] = -(lf**2 + lr**2) * c / (iz * vx)
+    expected[0, 4], expected[1, 4] = c / m, lf * c / iz
+    expected[2, 0], expected[2, 3], expected[3, 1] = 1.0, vx, 1.0
+    expected[4, 4] = -10.0
+    np.testing.assert_allclose(A, expected, rtol=1e-14, atol=1e-14)
+    np.testing.assert_allclose(B, [0, 0, 0, 0, 10.0])
+    np.testing.assert_allclose(E, [0, 0, 0, -vx, 0])
+    # τsa = 0: the actuator state is dropped and the command enters the tyres directly.
+    A4, B4, _ = emrac.lateral_model(dataclasses.replace(p, actuator_model="none",
+                                                        actuator_time_constant=0.0), vx)
+    assert A4.shape == (4, 4)
+    np.testing.assert_allclose(B4, [c / m, lf * c / iz, 0, 0])
+    # Padé: δa = 2z − u, ż = (2/τ)(u − z); at DC the gain is one.
+    Ap, Bp, _ = emrac.lateral_model(dataclasses.replace(p, actuator_model="pade"), vx)
+    np.testing.assert_allclose(Bp[[0, 1, 4]], [-c / m, -lf * c / iz, 20.0])
+    np.testing.assert_allclose(Ap[0, 4], 2 * c / m)
+
+
+def test_reference_design_matches_the_reference_figures():
+    d = design(BMW5, 20.0)
+    np.testing.assert_allclose(d.K0, [-0.030, -0.104, -0.200, -1.968, -0.786], atol=6e-4)
+    assert pytest.approx(8.685, abs=1e-3) == d.KR0
+    eig = np.sort_complex(np.linalg.eigvals(d.Am))
+    np.testing.assert_allclose(eig, np.sort_complex([-11.74 + 6.02j, -11.74 - 6.02j, -10.54,
+                                                     -3.04 + 2.91j, -3.04 - 2.91j]), atol=0.01)
+    assert pytest.approx(4.350, abs=1e-3) == design(BMW5, 12.0).KR0
+    d = design(NOMINAL, 20.0)
+    np.testing.assert_allclose(d.K0, [-0.031, -0.125, -0.200, -2.009, -0.763], atol=6e-4)
+    assert pytest.approx(9.087, abs=1e-3) == d.KR0
+
+
+@pytest.mark.parametrize("model", ["lag", "pade", "none"])
+def test_design_is_stable_and_satisfies_lyapunov_across_the_grid(model):
+    p = dataclasses.replace(NOMINAL, actuator_model=model,
+                            actuator_time_constant=0.0 if model == "none" else 0.1)
+    for v in np.arange(3.0, 40.1, 1.0):
+        d = design(p, float(v))
+        assert np.linalg.eigvals(d.Am).real.max() < 0, v
+        residual = d.Am.T @ d.P + d.P @ d.Am + np.eye(len(d.B))
+        assert np.abs(residual).max() < 1e-9
+        np.testing.assert_allclose(d.Ce, d.B @ d.P)
+        # Feedforward: zero steady-state ηe on constant curvature.
+        x_ss = -np.linalg.solve(d.Am, d.Bm)
+        assert abs(x_ss[2]) < 1e-9
+
+
+def test_schedule_interpolates_between_grid_designs():
+    sch = DesignSchedule(NOMINAL, 0.01)
+    for v in (10.0, 15.0, 20.0):
+        np.testing.assert_allclose(sch.at(v)["K0"], design(NOMINAL, v).K0, rtol=1e-9)
+    mid = sch.at(15.25)["K0"]
+    np.testing.assert_allclose(mid, 0.5 * (sch.at(15.0)["K0"] + sch.at(15.5)["K0"]))
+    np.testing.assert_allclose(sch.at(100.0)["K0"], sch.at(40.0)["K0"])
+
+
+@given(offset_ratio=st.floats(-0.05, 0.05), vx=st.floats(1, 40))
+def test_planner_matches_the_exact_circle(offset_ratio, vx):
+    planner = planner_for(NOMINAL)
+    d = planner.lookahead_distance(vx)
+    eta = offset_ratio * d
+    exact = 2 * eta / (d * d + eta * eta)  # circle through the rear axle and the point
+    got = planner.curvature(eta, vx)
+    assert got == pytest.approx(exact, rel=0.01, abs=1e-15)
+    assert LookAheadPlanner(LookAhead(exact=True), NOMINAL.lr, 1.0).curvature(eta, vx) == \
+        pytest.approx(exact, rel=1e-12, abs=1e-15)
+
+
+def test_planner_look_ahead_law_and_clip():
+    planner = planner_for(NOMINAL)
+    assert planner.distance_ahead_of_cg(5.0) == 6.0
+    assert planner.distance_ahead_of_cg(20.0) == pytest.approx(12.0)
+    assert planner.distance_ahead_of_cg(80.0) == 30.0
+    assert planner.lookahead_distance(20.0) == pytest.approx(13.6)
+    assert planner.curvature(100.0, 10.0) == pytest.approx(NOMINAL.max_curvature)
+    assert planner.curvature(-100.0, 10.0) == pytest.approx(-NOMINAL.max_curvature)
+
+
+def test_nominal_plant_follows_the_reference_model():
+    kappa, length = corner_profile(repeats=4)
+    ctrl = Emrac(NOMINAL)
+    run = simulate(ctrl, NOMINAL, planner_for(NOMINAL), kappa, length / 15.0)
+    xe = np.abs(run.records["xe"]).max(axis=0)
+    assert xe[2] < 1e-3 and xe[3] < 1e-3  # ηe, Δψ model-following error (m, rad)
+    assert np.abs(run.records["delta_K"]).max() < 1e-3  # gains stay at nominal
+    assert run.records["KN"].max() < 1e-3
+    assert np.abs(run.path_offset).max() < 0.3  # corner cutting of the look-ahead
+
+
+MISMATCHED = dataclasses.replace(NOMINAL, cornering_stiffness_front=0.7 * 140e3,
+                                 cornering_stiffness_rear=0.7 * 140e3,
+                                 actuator_time_constant=1.25 * 0.1)
+
+
+def _corner_peaks(run, n_corners, length):
+    segment = (run.s // (length / n_corners)).astype(int)
+    return np.array([np.abs(run.records["ye"][segment == i]).max() for i in range(n_corners)])
+
+
+def test_mismatched_plant_stays_stable_and_learns_from_corner_to_corner():
+    n = 6
+    kappa, length = corner_profile(repeats=n)
+    ctrl = Emrac(NOMINAL)
+    run = simulate(ctrl, MISMATCHED, planner_for(NOMINAL), kappa, length / 15.0,
+                   transport_delay_ticks=3)
+    peaks = _corner_peaks(run, n, length)
+    assert np.all(np.isfinite(peaks))
+    assert peaks[1] < 0.9 * peaks[0]  # the first corner teaches the most
+    assert np.all(np.diff(peaks) <= 1e-4)  # and the error never grows back
+    assert np.abs(run.path_offset).max() < 0.4
+    # Without adaptation the same corners leave a larger model-following error.
+    frozen = simulate(Emrac(NOMINAL, adapt=False), MISMATCHED, planner_for(NOMINAL), kappa,
+                      length / 15.0, transport_delay_ticks=3)
+    assert _corner_peaks(frozen, n, length)[-1] > peaks[-1]
+
+
+@pytest.mark.slow
+def test_ten_thousand_seconds_keep_gains_bounded():
+    kappa, length = corner_profile(repeats=6)
+    ctrl = Emrac(NOMINAL)
+    run = simulate(ctrl, MISMATCHED, planner_for(NOMINAL), kappa, 10_000.0,
+                   transport_delay_ticks=3, record_every=10)
+    d = ctrl.schedule.at(15.0)
+    bound = ctrl.gains.gain_bound * np.abs(d["K0"])
+    assert np.all(np.abs(run.records["delta_K"]) <= bound + 1e-12)
+    assert np.abs(run.records["delta_KR"]).max() <= ctrl.gains.gain_bound * abs(d["KR0"])
+    assert np.abs(run.records["phi"]).max() <= 0.02
+    assert run.records["KN"].max() <= 0.02
+    late = run.t > 9_000
+    assert np.abs(run.path_offset[late]).max() < 0.4  # still tracking at the end
+    assert ctrl.gains_within_bounds(15.0)
+
+
+def test_saturation_holds_output_and_rate_limits():
+    p = dataclasses.replace(NOMINAL, steer_limit=0.05, steer_rate_limit=0.2)
+    ctrl = Emrac(p)
+    m = emrac.Measurement(vx=15.0, reference_curvature=0.2)
+    outputs = [ctrl.step(m) for _ in range(200)]
+    assert max(np.abs(outputs)) <= 0.05 + 1e-15
+    assert np.abs(np.diff(outputs)).max() <= 0.2 * 0.01 + 1e-15
+    assert ctrl.saturated
+
+
+def test_adaptation_is_frozen_at_low_speed():
+    ctrl = Emrac(NOMINAL)
+    m = emrac.Measurement(vx=2.0, vy=0.1, yaw_rate=0.1, reference_curvature=0.01)
+    for _ in range(100):
+        ctrl.step(m)
+    assert np.all(ctrl.delta_gain == 0) and ctrl.switching_gain == 0
+
+
+def test_emrac_imports_without_mujoco():
+    code = "import sys; sys.modules['mujoco'] = None; sys.modules['rerun'] = None; " \
+           "import emrac, tracks; print('ok')"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "ok"
+
+
+def test_vehicle_params_are_validated():
+    with pytest.raises(ValueError, match="mass"):
+        VehicleParams(mass=-1)
+    with pytest.raises(ValueError, match="actuator_model"):
+        VehicleParams(actuator_model="magic")
+    with pytest.raises(ValueError, match="actuator_time_constant"):
+        VehicleParams(actuator_time_constant=0.0)
+    assert math.isclose(VehicleParams().max_curvature, math.tan(0.5) / 2.8)
