@@ -63,13 +63,18 @@ class SpeedProfile:
         return float(np.sum(ds * 0.5 * (1.0 / v[1:] + 1.0 / v[:-1])))
 
 
-def speed_profile(track: Centreline, limits: SpeedLimits | None = None) -> SpeedProfile:
+def speed_profile(track: Centreline, limits: SpeedLimits | None = None,
+                  friction: np.ndarray | None = None) -> SpeedProfile:
     """vlim(s) = min(vmax, √(alat/|κ|)), then a forward pass limiting acceleration and a
     backward pass limiting braking (v² changes by at most 2 a Δs). A closed loop is
     swept three times so that the profile is periodic; an open one starts at ``v_start``.
+    ``friction`` (one μ per sample) caps alat locally at ``friction_fraction``·μ·g.
     """
     limits = limits or SpeedLimits()
     alat = limits.effective_lateral_accel
+    if friction is not None:
+        alat = np.minimum(limits.lateral_accel,
+                          limits.friction_fraction * np.asarray(friction) * GRAVITY)
     kappa = np.abs(track.curvature)
     vlim = np.minimum(limits.v_max, np.sqrt(alat / np.maximum(kappa, 1e-12)))
     n = track.size
@@ -89,7 +94,8 @@ def speed_profile(track: Centreline, limits: SpeedLimits | None = None) -> Speed
         v = _forward(v, ds, limits.accel)
         v = _backward(v, ds, limits.brake)
         speed = v
-    return SpeedProfile(track.s.copy(), speed, track.closed, track.length, alat)
+    return SpeedProfile(track.s.copy(), speed, track.closed, track.length,
+                        float(np.max(alat)))
 
 
 def _forward(v: np.ndarray, ds: np.ndarray, accel: float) -> np.ndarray:

@@ -1,0 +1,204 @@
+"""The command line: ``emrac-sim run | robustness | compare | track | identify | bench``.
+
+User errors (``InputError``) are caught here once: one line on stderr, exit code 2, no
+traceback (``--debug`` shows one). Exit codes: 0 finished, 1 a run that ended early (its
+outputs are still written), 2 bad input, 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import warnings
+from pathlib import Path
+
+from tracks import InputError, InputWarning
+
+EXIT_OK, EXIT_EARLY, EXIT_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+ROBUSTNESS_CASES = ("gaydon-no-actuator", "gaydon", "gaydon-slow-actuator")
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, exit 2, like every other input error
+        raise InputError("command line", message)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="emrac-sim", description="EMRAC lateral-control testbed on a MuJoCo car.")
+    p.add_argument("--debug", action="store_true", help="show tracebacks for errors")
+    sub = p.add_subparsers(dest="command", parser_class=_Parser)
+
+    def run_options(q: argparse.ArgumentParser) -> None:
+        q.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                       help="override a scenario value, e.g. --set steering.delay=0.08")
+        q.add_argument("--rrd", type=Path, help="write the Rerun recording here")
+        q.add_argument("--live", action="store_true", help="stream to a running viewer")
+        q.add_argument("--quiet", action="store_true", help="print nothing but errors")
+
+    r = sub.add_parser("run", help="drive one scenario and report its metrics")
+    r.add_argument("scenario", nargs="?", default="gaydon", help="name or FILE.toml")
+    r.add_argument("--track", help="gaydon, a shipped circuit name, or FILE.csv")
+    r.add_argument("--metrics", type=Path, help="write the metrics JSON here")
+    r.add_argument("--no-record", action="store_true", help="write no recording")
+    run_options(r)
+
+    rb = sub.add_parser("robustness", help="the thesis's three actuator cases side by side")
+    rb.add_argument("--json", action="store_true")
+    rb.add_argument("--split", action="store_true",
+                    help="with --rrd DIR/NAME.rrd: one file per case instead of one file")
+    run_options(rb)
+
+    c = sub.add_parser("compare", help="every controller on every scenario, in parallel")
+    c.add_argument("--scenarios", default="gaydon,gaydon-slow-actuator,gaydon-wet")
+    c.add_argument("--controllers", default="emrac,lqr,pure-pursuit,stanley")
+    c.add_argument("--json", action="store_true")
+    c.add_argument("--jobs", type=int, default=0, help="processes (0: one per core)")
+    run_options(c)
+
+    t = sub.add_parser("track", help="print a track's figures")
+    t.add_argument("track", nargs="?", default="gaydon")
+    t.add_argument("--json", action="store_true")
+
+    i = sub.add_parser("identify", help="identify the car: cornering stiffness, grip, delay")
+    i.add_argument("--tyre", choices=("scheduled", "contact"), default="scheduled")
+    i.add_argument("--json", action="store_true")
+
+    b = sub.add_parser("bench", help="closed-loop speed against raw mj_step, one process")
+    b.add_argument("--scenario", default="gaydon")
+    b.add_argument("--ticks", type=int, default=5000)
+    b.add_argument("--repeats", type=int, default=3)
+    b.add_argument("--json", action="store_true")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    debug = "--debug" in argv
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("default", InputWarning)
+            warnings.showwarning = _show_warning
+            return _dispatch(_parser().parse_args(argv))
+    except InputError as err:
+        if debug:
+            raise
+        print(f"emrac-sim: error: {err}", file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        print("emrac-sim: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    print(f"emrac-sim: warning: {message}", file=sys.stderr)
+
+
+def _dispatch(args) -> int:
+    if args.command is None:
+        _parser().print_help()
+        return EXIT_OK
+    if args.command == "track":
+        return _cmd_track(args)
+    if args.command == "identify":
+        return _cmd_identify(args)
+    if args.command == "run":
+        from .commands import cmd_run
+
+        return cmd_run(args)
+    if args.command == "robustness":
+        from .commands import cmd_robustness
+
+        return cmd_robustness(args)
+    if args.command == "compare":
+        from .compare import cmd_compare
+
+        return cmd_compare(args)
+    if args.command == "bench":
+        from .bench import cmd_bench
+
+        return cmd_bench(args)
+    raise AssertionError(args.command)
+
+
+def track_figures(spec: str) -> dict:
+    import numpy as np
+
+    import tracks
+    from emrac import VehicleParams
+
+    max_curvature = VehicleParams().max_curvature
+    track = tracks.load_track(spec, max_curvature=max_curvature)
+    profile = tracks.speed_profile(track)
+    x0, x1, y0, y1 = track.bounds
+    kappa = track.curvature
+    return {
+        "name": track.name,
+        "length_m": track.length,
+        "closed": track.closed,
+        "x_min": x0, "x_max": x1, "y_min": y0, "y_max": y1,
+        "curvature_min": float(kappa.min()),
+        "curvature_max": float(kappa.max()),
+        "min_radius_m": float(1.0 / max(np.abs(kappa).max(), 1e-12)),
+        "speed_min_mps": float(profile.speed.min()),
+        "speed_max_mps": float(profile.speed.max()),
+        "duration_s": profile.duration,
+        "lateral_accel_max_mps2": float(np.max(profile.speed**2 * np.abs(kappa))),
+    }
+
+
+def _cmd_track(args) -> int:
+    figures = track_figures(args.track)
+    if args.json:
+        print(json.dumps(figures, indent=2))
+        return EXIT_OK
+    print(f"{figures['name']}: {figures['length_m']:.1f} m, "
+          f"{'closed loop' if figures['closed'] else 'open'}")
+    print(f"  x {figures['x_min']:.0f} … {figures['x_max']:.0f} m, "
+          f"y {figures['y_min']:.0f} … {figures['y_max']:.0f} m")
+    print(f"  curvature {figures['curvature_min']:+.4f} … {figures['curvature_max']:+.4f} 1/m"
+          f" (min radius {figures['min_radius_m']:.1f} m)")
+    print(f"  speed {figures['speed_min_mps']:.1f} … {figures['speed_max_mps']:.1f} m/s, "
+          f"{figures['duration_s']:.1f} s, lateral accel ≤ "
+          f"{figures['lateral_accel_max_mps2']:.2f} m/s²")
+    return EXIT_OK
+
+
+def _cmd_identify(args) -> int:
+    from .identify import identify
+
+    result = identify(args.tyre)
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return EXIT_OK
+    print(f"tyres: {result['tyre']}")
+    for v, cf, cr, k in zip(result["speeds_mps"], result["cornering_stiffness_front_n_per_rad"],
+                            result["cornering_stiffness_rear_n_per_rad"],
+                            result["understeer_gradient_deg_per_g"], strict=True):
+        print(f"  {v:4.0f} m/s: Cf {cf / 1e3:7.1f} kN/rad, Cr {cr / 1e3:7.1f} kN/rad, "
+              f"understeer {k:5.2f} deg/g")
+    print(f"  targets: Cf {result['target_cornering_stiffness_front_n_per_rad'] / 1e3:.0f}, "
+          f"Cr {result['target_cornering_stiffness_rear_n_per_rad'] / 1e3:.0f} kN/rad")
+    for item in result["friction_limit"]:
+        print(f"  μ {item['mu']:.1f}: peak lateral accel {item['lateral_accel_max_mps2']:.2f} "
+              f"m/s² (μ·g = {item['mu'] * 9.81:.2f})")
+    print(f"  steering: delay {result['steering_delay_configured_s'] * 1e3:.0f} ms configured, "
+          f"dead time {result['steering_dead_time_s'] * 1e3:.0f} ms, 63 % at "
+          f"{result['steering_t63_s'] * 1e3:.0f} ms")
+    print(f"  MuJoCo warnings {result['mujoco_warnings']}, max tyre penetration "
+          f"{result['max_penetration_m'] * 1e3:.2f} mm")
+    return EXIT_OK
+
+
+def exit_code(status: str) -> int:
+    if status == "finished":
+        return EXIT_OK
+    if status == "interrupted":
+        return EXIT_INTERRUPTED
+    return EXIT_EARLY
+
+
+def fmt(value: float, digits: int = 3) -> str:
+    return "—" if value is None or (isinstance(value, float) and math.isnan(value)) \
+        else f"{value:.{digits}f}"

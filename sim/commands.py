@@ -1,0 +1,147 @@
+"""``run`` and ``robustness``: closed-loop runs with their outputs written safely."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from tracks import InputError
+
+from .cli import EXIT_INPUT, ROBUSTNESS_CASES, exit_code
+from .metrics import compute_metrics
+from .output import atomic_write, check_writable, write_json
+from .runner import Experiment, RunResult, run
+from .scenario import load_scenario
+
+
+def run_view(result: RunResult, name: str | None = None):
+    from viz import RunView
+
+    exp = result.experiment
+    g = exp.plant.car.geometry
+    return RunView(name or exp.scenario.name, exp.track, result.trace.columns(),
+                   g.wheelbase, g.track_width, g.lf, g.lr, g.wheel_radius,
+                   exp.scenario["simulation.control_period"])
+
+
+def write_recording(path: Path | None, results: list[tuple[str, RunResult]],
+                    live: bool = False) -> None:
+    """One recording of these runs, written complete to a temporary file and renamed."""
+    from viz import record_runs
+
+    views = [run_view(r, name) for name, r in results]
+    if path is None:
+        record_runs(views, None, live=live)
+        return
+    atomic_write(path, lambda tmp: record_runs(views, tmp, live=live))
+
+
+def _progress_wanted(args) -> bool:
+    return not args.quiet and sys.stderr.isatty() and not os.environ.get("CI")
+
+
+def cmd_run(args) -> int:
+    sc = load_scenario(args.scenario, args.set)
+    no_flags = args.rrd is None and args.metrics is None and not args.no_record
+    rrd, metrics_path = args.rrd, args.metrics
+    out_dir = None
+    if no_flags:
+        out_dir = Path("runs") / sc.name
+        rrd, metrics_path = out_dir / "run.rrd", out_dir / "metrics.json"
+    if args.no_record:
+        rrd = None
+    for path, option in ((rrd, "--rrd"), (metrics_path, "--metrics")):
+        if path is not None and (out_dir is None or path.parent != out_dir):
+            check_writable(path, option)
+    exp = Experiment.build(sc, track_override=args.track)
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    result = run(exp, progress=_progress_wanted(args))
+    metrics = compute_metrics(result)
+    if metrics_path is not None:
+        write_json(metrics_path, metrics)
+    if rrd is not None or args.live:
+        write_recording(rrd, [(sc.name, result)], live=args.live)
+    if not args.quiet:
+        print_summary([metrics])
+        for message in result.messages:
+            print(f"  MuJoCo: {message}")
+        if metrics_path is not None:
+            print(f"metrics:   {metrics_path}")
+        if rrd is not None:
+            print(f"recording: {rrd}   (open it with: rerun {rrd})")
+    return exit_code(result.status)
+
+
+COLUMNS = (("scenario", "scenario", "{}"), ("controller", "controller", "{}"),
+           ("status", "status", "{}"), ("cross_track_rms_m", "ηxt rms m", "{:.4f}"),
+           ("cross_track_max_m", "ηxt max m", "{:.4f}"), ("lateral_error_max_m", "ηe max m",
+                                                         "{:.4f}"),
+           ("steer_max_rad", "δf max rad", "{:.4f}"),
+           ("steer_rate_rms_rad_s", "δ̇f rms rad/s", "{:.4f}"),
+           ("lateral_accel_max_mps2", "ay max m/s²", "{:.2f}"),
+           ("switching_norm_max", "‖φN‖ max", "{:.4f}"),
+           ("real_time_factor", "× real time", "{:.0f}"))
+
+
+def print_summary(rows: list[dict], columns=COLUMNS) -> None:
+    cells = [[label for _, label, _ in columns]]
+    for row in rows:
+        cells.append([fmt.format(row[key]) for key, _, fmt in columns])
+    widths = [max(len(r[i]) for r in cells) for i in range(len(columns))]
+    for n, r in enumerate(cells):
+        print("  ".join(c.rjust(w) if n and i > 2 else c.ljust(w)
+                        for i, (c, w) in enumerate(zip(r, widths, strict=True))))
+
+
+def steer_max_difference(nominal: RunResult, others: list[RunResult]) -> float:
+    ref = nominal.trace["steer_applied"]
+    worst = 0.0
+    for other in others:
+        o = other.trace["steer_applied"]
+        n = min(len(ref), len(o))
+        if n:
+            worst = max(worst, float(np.max(np.abs(ref[:n] - o[:n]))))
+    return worst
+
+
+def cmd_robustness(args) -> int:
+    scenarios = [load_scenario(name, args.set) for name in ROBUSTNESS_CASES]
+    if args.rrd is not None:
+        if args.split:
+            for name in ROBUSTNESS_CASES:
+                check_writable(args.rrd.with_name(f"{args.rrd.stem}-{name}.rrd"), "--rrd")
+        else:
+            check_writable(args.rrd, "--rrd")
+    experiments = [Experiment.build(sc) for sc in scenarios]
+    results = []
+    for exp in experiments:
+        results.append(run(exp, progress=_progress_wanted(args)))
+        if results[-1].status == "interrupted":
+            break
+    rows = [compute_metrics(r) for r in results]
+    nominal = results[ROBUSTNESS_CASES.index("gaydon")] if len(results) > 1 else results[0]
+    diff = steer_max_difference(nominal, [r for r in results if r is not nominal])
+    if args.rrd is not None or args.live:
+        named = [(r.experiment.scenario.name, r) for r in results]
+        if args.split and args.rrd is not None:
+            for name, r in named:
+                write_recording(args.rrd.with_name(f"{args.rrd.stem}-{name}.rrd"), [(name, r)])
+        else:
+            write_recording(args.rrd, named, live=args.live)
+    if args.json:
+        print(json.dumps({"cases": rows, "steer_max_difference_rad": diff}, indent=2))
+    elif not args.quiet:
+        print_summary(rows)
+        print(f"largest |δf difference| from the nominal run: {diff:.5f} rad")
+    statuses = [r.status for r in results]
+    if "interrupted" in statuses:
+        return exit_code("interrupted")
+    return max(exit_code(s) for s in statuses)
+
+
+__all__ = ["EXIT_INPUT", "InputError", "cmd_robustness", "cmd_run"]

@@ -1,0 +1,61 @@
+"""Run metrics (DESIGN.md definitions), computed from the trace."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .runner import RunResult
+
+STATE_NAMES = ("vy", "rz", "eta_e", "dpsi", "delta")
+
+
+def _rms(a: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(a)))) if len(a) else 0.0
+
+
+def _max_abs(a: np.ndarray) -> float:
+    return float(np.max(np.abs(a))) if len(a) else 0.0
+
+
+def compute_metrics(result: RunResult) -> dict:
+    """The metrics object of ``run --metrics`` (exactly its documented keys)."""
+    tr = result.trace
+    exp = result.experiment
+    period = exp.scenario["simulation.control_period"]
+    steer = tr["steer_applied"]
+    steer_rate = np.diff(steer) / period if len(steer) > 1 else np.zeros(0)
+    model_error = {name: 0.0 for name in STATE_NAMES}
+    lateral_error_max = 0.0
+    switching_max = 0.0
+    if "xe" in tr.controller and tr.ticks:
+        xe = tr["ctrl_xe"]
+        names = STATE_NAMES if xe.shape[1] == 5 else STATE_NAMES[:4]
+        model_error.update({n: _rms(xe[:, i]) for i, n in enumerate(names)})
+        lateral_error_max = _max_abs(tr["ctrl_x"][:, 2])
+        switching_max = _max_abs(tr["ctrl_phi"])
+    wall = result.wall_time
+    return {
+        "scenario": exp.scenario.name,
+        "track": exp.track.name,
+        "controller": exp.controller_name,
+        "status": result.status,
+        "sim_time_s": result.sim_time,
+        "wall_time_s": wall,
+        "real_time_factor": result.sim_time / wall if wall > 0 else math.inf,
+        "distance_m": result.distance,
+        "ticks": tr.ticks,
+        "cross_track_rms_m": _rms(tr["cross_track_error"]),
+        "cross_track_max_m": _max_abs(tr["cross_track_error"]),
+        "lateral_error_max_m": lateral_error_max,
+        "model_error_rms": model_error,
+        "heading_error_rms_rad": _rms(tr["heading_error"]),
+        "steer_max_rad": _max_abs(steer),
+        "steer_rate_rms_rad_s": _rms(steer_rate),
+        "lateral_accel_max_mps2": _max_abs(tr["lateral_accel"]),
+        "speed_error_rms_mps": _rms(tr["vx"] - tr["speed_des"]),
+        "switching_norm_max": switching_max,
+        "gains_within_bounds": result.gains_within_bounds,
+        "trace_sha256": tr.sha256(),
+    }

@@ -1,0 +1,340 @@
+"""The closed loop: one control tick every period, the physics stepped in C in between.
+
+Each tick: vehicle state → projection on the track → cross-track error and look-ahead
+offset → κref (planner) → steering command (controller) → speed controller → friction
+map and tyre softness → ``mj_step(nstep)``. The run ends at the end of an open track, after
+the configured laps of a closed one, or early with a status that says why.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+import tracks
+from emrac import LookAhead, LookAheadPlanner, Measurement
+from tracks import InputError, TrackProjector
+
+from .controllers import make_controller, vehicle_params
+from .plant import Plant, PlantSettings
+from .scenario import Scenario
+from .scene import SceneSettings, SteeringSettings
+from .speed_control import SpeedController
+from .trace import Trace
+from .tyres import FrictionMap, FrictionPatch, TyreSettings
+
+STATUSES = ("finished", "left_road", "non_finite", "mujoco_warning", "stalled", "interrupted")
+
+
+@dataclass
+class Experiment:
+    """Everything a run needs, built and validated from a scenario before it starts."""
+
+    scenario: Scenario
+    track: tracks.Centreline
+    profile: tracks.SpeedProfile
+    friction: FrictionMap
+    plant: Plant
+    controller_name: str
+    laps: int
+
+    @classmethod
+    def build(cls, sc: Scenario, track_override: str | None = None,
+              controller: str | None = None) -> Experiment:
+        params = vehicle_params(sc)
+        spec = track_override or sc.track_spec()
+        try:
+            track = tracks.load_track(spec, max_curvature=params.max_curvature,
+                                      smoothing=sc["track.smoothing"], verge=sc["track.verge"]
+                                      ) if spec != "gaydon" else tracks.gaydon()
+        except InputError:
+            raise
+        laps = sc["laps"]
+        if laps > 1 and not track.closed:
+            raise InputError(sc.source, f"laps = {laps} on the open track {track.name!r} "
+                             "(open tracks are driven once)", "laps")
+        friction = FrictionMap(sc["friction.mu"], tuple(
+            FrictionPatch(p["s_start"], p["s_end"], p["mu"], p["lateral_min"],
+                          p["lateral_max"]) for p in sc["friction.patches"]))
+        sp = sc["speed"]
+        limits = tracks.SpeedLimits(v_max=sp["v_max"], lateral_accel=sp["lateral_accel"],
+                                    accel=sp["accel"], brake=sp["brake"],
+                                    v_start=sp["v_start"],
+                                    friction_fraction=sp["friction_fraction"])
+        mu_along = np.array([min(friction.at(s, -50.0), friction.at(s, 0.0),
+                                 friction.at(s, 50.0), _patch_min(friction, s))
+                             for s in track.s])
+        profile = tracks.speed_profile(track, limits, friction=mu_along)
+        st = sc["steering"]
+        plant = Plant(track, PlantSettings(
+            scene=SceneSettings(timestep=sc["simulation.timestep"],
+                                steering=SteeringSettings(st["mode"], st["delay"], st["lag"]),
+                                model_path=sc.model_path()),
+            tyres=TyreSettings(sc["tyres.mode"], sc["tyres.cornering_stiffness_front"],
+                               sc["tyres.cornering_stiffness_rear"])))
+        return cls(sc, track, profile, friction, plant, controller or sc["controller"], laps)
+
+
+def _patch_min(friction: FrictionMap, s: float) -> float:
+    return min([p.mu for p in friction.patches if p.s_start <= s < p.s_end] + [friction.mu])
+
+
+@dataclass
+class RunResult:
+    trace: Trace
+    status: str
+    wall_time: float
+    sim_time: float
+    distance: float
+    experiment: Experiment
+    gains_within_bounds: bool = True
+    messages: list[str] = field(default_factory=list)
+
+
+class _Interrupt:
+    """SIGINT sets a flag that the loop checks each tick (the run then ends cleanly)."""
+
+    def __init__(self):
+        self.hit = False
+        self._previous = None
+
+    def __enter__(self):
+        try:
+            self._previous = signal.signal(signal.SIGINT, self._handle)
+        except ValueError:  # not the main thread: no handler, Ctrl-C is the caller's
+            self._previous = None
+        return self
+
+    def _handle(self, *_):
+        self.hit = True
+
+    def __exit__(self, *exc):
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+
+
+class _Progress:
+    def __init__(self, total: float, enabled: bool):
+        self.total, self.enabled = total, enabled
+        self.start = time.perf_counter()
+        self._next = self.start + 2.0  # only runs longer than a couple of seconds
+
+    def update(self, done: float) -> None:
+        now = time.perf_counter()
+        if not self.enabled or now < self._next:
+            return
+        self._next = now + 0.25
+        frac = min(done / self.total, 1.0) if self.total > 0 else 1.0
+        bar = "#" * int(30 * frac)
+        sys.stderr.write(f"\r  [{bar:<30}] {100 * frac:5.1f}%  {now - self.start:5.1f} s")
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.enabled and time.perf_counter() > self.start + 2.0:
+            sys.stderr.write("\n")
+
+
+def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
+        timers: dict | None = None) -> RunResult:
+    """Drive the experiment's car around its track. ``timers`` (a dict) collects the wall
+    time spent in projection, planner and controller, for the benchmark."""
+    sc = exp.scenario
+    plant, track = exp.plant, exp.track
+    period = sc["simulation.control_period"]
+    nstep = int(round(period / sc["simulation.timestep"]))
+    params = vehicle_params(sc)
+    controller = make_controller(sc, exp.controller_name)
+    la = sc["lookahead"]
+    planner = LookAheadPlanner(LookAhead(la["time"], la["minimum"], la["maximum"],
+                                         la["exact"]), params.lr, params.max_curvature)
+    geometry = plant.car.geometry
+    speed_ctrl = SpeedController(geometry.mass, geometry.wheel_radius, plant.rolling_torque,
+                                 plant.settings.drag_area)
+    projector = TrackProjector(track)
+    length, closed = track.length, track.closed
+    total_distance = length * exp.laps if closed else length
+    limit = sc["simulation.time_limit"] or (2.0 * exp.profile.duration * exp.laps + 30.0)
+    ticks = int(math.ceil(limit / period)) + 1
+    if max_ticks is not None:
+        ticks = min(ticks, max_ticks)
+    trace = Trace.allocate(ticks, controller.record_shapes())
+    rec_names = list(controller.record_shapes())
+    rec_arrays = [trace.controller[k] for k in rec_names]
+
+    # Fast scalar lookups on the uniform grids.
+    v_prof = exp.profile.speed.tolist()
+    kappa_list = track.curvature.tolist()
+    wl, wr = track.width_left.tolist(), track.width_right.tolist()
+    verge = track.verge
+    n_samples = track.size
+    ds = track.spacing
+    preview = speed_ctrl.gains.preview
+
+    def sample(values: list, s: float) -> float:
+        f = s / ds
+        i = int(f)
+        if closed:
+            i %= n_samples
+            j = (i + 1) % n_samples
+        else:
+            if i >= n_samples - 1:
+                return values[-1]
+            i = max(i, 0)
+            j = i + 1
+        w = f - int(f)
+        return values[i] + (values[j] - values[i]) * w
+
+    uniform_mu = not exp.friction.patches
+    mu0 = exp.friction.mu
+    half_track, lf, lr = 0.5 * geometry.track_width, geometry.lf, geometry.lr
+
+    s0 = 0.0
+    x0, y0 = track.position_at(s0)
+    v0 = float(exp.profile.at(s0))
+    plant.place(float(x0), float(y0), float(track.heading_at(s0)), v0)
+    controller.reset()
+    speed_ctrl.reset()
+
+    warnings: list[str] = []
+    mujoco.set_mju_user_warning(warnings.append)
+    status = "finished"
+    meas = Measurement()
+    hint = projector.nearest_index(float(x0), float(y0), float(track.heading_at(s0)))
+    hint_la = hint
+    laps_done, s_prev = 0, 0.0
+    slow_since = None
+    t_proj = t_plan = t_ctrl = 0.0
+    clock = time.perf_counter
+    timing = timers is not None
+    prog = _Progress(total_distance, progress)
+    wall0 = clock()
+    k = 0
+    row = trace.scalars
+    distance = 0.0
+    with _Interrupt() as interrupt:
+        while k < ticks:
+            st = plant.state()
+            vx = st.vx
+            if not (math.isfinite(st.x) and math.isfinite(st.y) and math.isfinite(vx)
+                    and math.isfinite(st.yaw_rate)):
+                status = "non_finite"
+                break
+            if timing:
+                t0 = clock()
+            proj = projector.project(st.x, st.y, st.yaw, hint)
+            hint = proj.index
+            s = proj.s
+            if closed and s < s_prev - 0.5 * length:
+                laps_done += 1
+            elif closed and s > s_prev + 0.5 * length:
+                laps_done -= 1
+            s_prev = s
+            distance = laps_done * length + s
+            cos_yaw, sin_yaw = math.cos(st.yaw), math.sin(st.yaw)
+            cross_track, _ = projector.lateral_offset_along(st.x, st.y, st.yaw, hint)
+            xi = planner.distance_ahead_of_cg(vx)
+            eta_la, hint_la = projector.lateral_offset_along(
+                st.x + xi * cos_yaw, st.y + xi * sin_yaw, st.yaw, hint_la)
+            front_offset, _ = projector.lateral_offset_along(
+                st.x + lf * cos_yaw, st.y + lf * sin_yaw, st.yaw, hint)
+            if timing:
+                t1 = clock()
+                t_proj += t1 - t0
+            kappa_ref = planner.curvature(eta_la, vx)
+            if timing:
+                t2 = clock()
+                t_plan += t2 - t1
+            meas.vx, meas.vy, meas.yaw_rate, meas.steering = vx, st.vy, st.yaw_rate, st.steering
+            meas.reference_curvature = kappa_ref
+            meas.lookahead_offset = eta_la
+            meas.lookahead_distance = lr + xi
+            meas.front_axle_offset = front_offset
+            meas.heading_error = proj.heading_error
+            kappa_des = sample(kappa_list, s)
+            meas.path_curvature = kappa_des
+            steer_cmd = controller.step(meas)
+            if timing:
+                t3 = clock()
+                t_ctrl += t3 - t2
+            v_des = sample(v_prof, s)
+            v_ahead = sample(v_prof, s + max(vx, 1.0) * preview)
+            torque = speed_ctrl.step(vx, v_des, v_ahead, period)
+            if uniform_mu:
+                mu = (mu0, mu0, mu0, mu0)
+            else:
+                fm, d = exp.friction.at, proj.lateral_offset
+                mu = (fm(s + lf, d + half_track), fm(s + lf, d - half_track),
+                      fm(s - lr, d + half_track), fm(s - lr, d - half_track))
+            row[k] = (k * period, distance, st.x, st.y, st.z, st.yaw, st.roll, st.pitch, vx,
+                      st.vy, st.yaw_rate, kappa_des, kappa_ref,
+                      st.yaw_rate / vx if vx > 0.5 else 0.0, steer_cmd, st.steering,
+                      cross_track, proj.lateral_offset, proj.heading_error, eta_la, v_des,
+                      st.lateral_accel, torque)
+            rec = controller.record()
+            for name, arr in zip(rec_names, rec_arrays, strict=True):
+                arr[k] = rec[name]
+            k += 1
+            # End conditions, judged on this tick's state.
+            d = proj.lateral_offset
+            i = min(int(s / ds), n_samples - 1)
+            if d > wl[i] + verge or -d > wr[i] + verge:
+                status = "left_road"
+                break
+            if distance >= total_distance:
+                break
+            if vx < sc["simulation.stall_speed"]:
+                slow_since = k * period if slow_since is None else slow_since
+                if k * period - slow_since >= sc["simulation.stall_time"]:
+                    status = "stalled"
+                    break
+            else:
+                slow_since = None
+            if interrupt.hit:
+                status = "interrupted"
+                break
+            plant.advance(steer_cmd, torque, mu, nstep)
+            if warnings:
+                status = "mujoco_warning"
+                break
+            prog.update(distance)
+        else:
+            if max_ticks is None:
+                status = "stalled"  # the time limit: no progress to the finish
+    wall = clock() - wall0
+    mujoco.set_mju_user_warning(None)
+    prog.close()
+    trace.ticks = k
+    trace.truncate()
+    trace.meta = {"scenario": sc.name, "track": track.name,
+                  "controller": exp.controller_name, "control_period": period}
+    if timers is not None:
+        timers.update(projection=t_proj, planner=t_plan, controller=t_ctrl, wall=wall,
+                      ticks=k)
+    within = True
+    if hasattr(controller, "gains_within_bounds") and k:
+        within = _gains_within_bounds(controller, trace)
+    return RunResult(trace, status, wall, k * period, max(distance, 0.0), exp, within,
+                     warnings[:5])
+
+
+def _gains_within_bounds(controller, trace: Trace) -> bool:
+    """Every tick's adapted gains inside their element-wise bounds (checked on the trace
+    against the scheduled nominal design at each tick's speed)."""
+    g = controller.gains
+    sch = controller.schedule
+    vx = trace["vx"]
+    speeds = np.clip(vx, sch.speeds[0], sch.speeds[-1])
+    K0 = np.stack([np.interp(speeds, sch.speeds, sch.table[:, i])
+                   for i in range(controller.n)], axis=1)
+    KR0 = np.interp(speeds, sch.speeds, sch.table[:, controller.n])
+    ok = np.all(np.abs(trace["ctrl_delta_K"]) <= g.gain_bound * np.abs(K0) + 1e-9)
+    ok &= bool(np.all(np.abs(trace["ctrl_delta_KR"]) <= g.gain_bound * np.abs(KR0) + 1e-9))
+    kn = trace["ctrl_KN"]
+    ok &= bool(np.all((kn >= 0) & (kn <= g.switching_gain_max + 1e-15)))
+    return bool(ok)

@@ -1,0 +1,56 @@
+"""The trace of a run: one columnar record, numpy arrays with one row per control tick."""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+
+import numpy as np
+
+# Scalar columns, in the order the runner writes them each tick.
+SCALARS = (
+    "time", "s", "x", "y", "z", "yaw", "roll", "pitch", "vx", "vy", "yaw_rate",
+    "kappa_des", "kappa_ref", "kappa_driven", "steer_cmd", "steer_applied",
+    "cross_track_error", "lateral_offset", "heading_error", "lookahead_offset",
+    "speed_des", "lateral_accel", "torque",
+)
+
+
+@dataclass
+class Trace:
+    """``scalars`` (ticks × len(SCALARS)) and the controller's record columns in
+    ``controller``; ``ticks`` rows are valid (a run that ends early is cut there)."""
+
+    scalars: np.ndarray
+    controller: dict[str, np.ndarray]
+    ticks: int = 0
+    meta: dict = field(default_factory=dict)
+
+    @classmethod
+    def allocate(cls, ticks: int, shapes: dict[str, tuple[int, ...]]) -> Trace:
+        return cls(np.zeros((ticks, len(SCALARS))),
+                   {k: np.zeros((ticks, *s)) for k, s in shapes.items()})
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        """A scalar column by name, or a controller column as ``ctrl_<name>``."""
+        if name.startswith("ctrl_"):
+            return self.controller[name[5:]][: self.ticks]
+        return self.scalars[: self.ticks, SCALARS.index(name)]
+
+    def columns(self) -> dict[str, np.ndarray]:
+        out = {name: self[name] for name in SCALARS}
+        out.update({f"ctrl_{k}": v[: self.ticks] for k, v in self.controller.items()})
+        return out
+
+    def truncate(self) -> None:
+        self.scalars = self.scalars[: self.ticks].copy()
+        self.controller = {k: v[: self.ticks].copy() for k, v in self.controller.items()}
+
+    def sha256(self) -> str:
+        """A hash of every array's bytes, in a fixed order: equal hashes mean a
+        bit-identical run."""
+        h = hashlib.sha256()
+        for name, arr in sorted(self.columns().items()):
+            h.update(name.encode())
+            h.update(np.ascontiguousarray(arr, dtype=np.float64).tobytes())
+        return h.hexdigest()
