@@ -38,7 +38,7 @@ class AdaptationGains:
 
     alpha: float = 1.0
     beta_ratio: float = 0.1
-    switching_rate: float = 0.1
+    switching_rate: float = 0.02
     leakage: float = 0.05
     switching_leakage: float = 0.5
     switching_width: float = 0.01

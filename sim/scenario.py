@@ -121,7 +121,7 @@ SCHEMA: dict[str, Any] = {
     "adaptation": {
         "alpha": Field("float", 1.0, 0.0, 1e6),
         "beta_ratio": Field("float", 0.1, 0.0, 1e3),
-        "switching_rate": Field("float", 0.1, 0.0, 1e3),
+        "switching_rate": Field("float", 0.02, 0.0, 1e3),
         "leakage": Field("float", 0.05, 0.0, 1e3, unit="1/s"),
         "switching_leakage": Field("float", 0.5, 0.0, 1e3, unit="1/s"),
         "switching_width": _pos(0.01, "", 1e3),

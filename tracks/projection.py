@@ -75,11 +75,8 @@ class TrackProjector:
                 d2 = (self.track.x - x) ** 2 + (self.track.y - y) ** 2
         return self._clamp(int(np.argmin(d2)))
 
-    # -- queries ------------------------------------------------------------------------
-    def project(self, x: float, y: float, heading: float = 0.0, hint: int | None = None
-                ) -> Projection:
-        """Project the point (x, y) with ``heading`` onto the path, walking from ``hint``."""
-        i = self.nearest_index(x, y, heading) if hint is None else self._clamp(hint)
+    def _walk(self, x: float, y: float, i: int):
+        """Walk chords from ``i`` to the one whose span holds the foot of (x, y)."""
         X, Y = self._x, self._y
         moved = 0  # +1 forward, −1 back: a reversal means the point sits at a vertex
         for _ in range(_MAX_WALK):
@@ -96,9 +93,20 @@ class TrackProjector:
                 i = self._clamp(i + 1)
                 moved = 1
                 continue
-            break
-        else:  # pragma: no cover - the walk always settles on a sampled path
-            raise RuntimeError("projection walk did not converge")
+            return i, j, t, moved, ax, ay, dx, dy, h2
+        return None
+
+    # -- queries ------------------------------------------------------------------------
+    def project(self, x: float, y: float, heading: float = 0.0, hint: int | None = None
+                ) -> Projection:
+        """Project the point (x, y) with ``heading`` onto the path, walking from ``hint``."""
+        i = self.nearest_index(x, y, heading) if hint is None else self._clamp(hint)
+        walk = self._walk(x, y, i)
+        if walk is None:  # far from the hint (a jump or a spin): start again globally
+            walk = self._walk(x, y, self.nearest_index(x, y))
+            if walk is None:  # pragma: no cover - a global start is at most a step away
+                raise RuntimeError("projection walk did not converge")
+        i, j, t, moved, ax, ay, dx, dy, h2 = walk
         if moved and (t < 0.0 or t > 1.0) and (self._closed or 0 < i < self._n - 2):
             t = min(max(t, 0.0), 1.0)  # in the wedge outside a vertex: the vertex itself
         # Refine t so that the point lies on the normal of the smooth curve, whose heading
@@ -152,8 +160,11 @@ class TrackProjector:
                 i, g_i = self._clamp(i + 1), g_j
                 continue
             break
-        else:  # pragma: no cover
-            raise RuntimeError("offset walk did not converge")
+        else:
+            # The lateral line never meets the path near the hint (the car is spinning or
+            # far off): fall back to the distance along the path's normal.
+            p = self.project(x, y, heading, hint)
+            return -p.lateral_offset, p.index
         j = self._next(i)
         denom = g_j - g_i
         t = -g_i / denom if denom != 0.0 else 0.0
