@@ -275,7 +275,7 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
                       st.vy, st.yaw_rate, kappa_des, kappa_ref,
                       st.yaw_rate / vx if vx > 0.5 else 0.0, steer_cmd, st.steering,
                       cross_track, proj.lateral_offset, proj.heading_error, eta_la, v_des,
-                      st.lateral_accel, torque)
+                      st.lateral_accel, torque, mu[0], mu[1], mu[2], mu[3])
             rec = controller.record()
             for name, arr in zip(rec_names, rec_arrays, strict=True):
                 arr[k] = rec[name]

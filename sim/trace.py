@@ -12,7 +12,7 @@ SCALARS = (
     "time", "s", "x", "y", "z", "yaw", "roll", "pitch", "vx", "vy", "yaw_rate",
     "kappa_des", "kappa_ref", "kappa_driven", "steer_cmd", "steer_applied",
     "cross_track_error", "lateral_offset", "heading_error", "lookahead_offset",
-    "speed_des", "lateral_accel", "torque",
+    "speed_des", "lateral_accel", "torque", "mu_fl", "mu_fr", "mu_rl", "mu_rr",
 )
 
 

@@ -1,0 +1,123 @@
+"""The Gaydon experiment end to end, the thesis's robustness cases, and other roads."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from functools import cache
+
+import numpy as np
+import pytest
+
+from sim.commands import steer_max_difference
+from sim.metrics import compute_metrics
+from sim.runner import Experiment, run
+from sim.scenario import load_scenario
+
+
+@cache
+def drive(name: str, *overrides: str):
+    result = run(Experiment.build(load_scenario(name, list(overrides))))
+    return result, compute_metrics(result)
+
+
+def test_gaydon_meets_the_tracking_targets():
+    result, m = drive("gaydon")
+    assert m["status"] == "finished"
+    assert m["distance_m"] >= result.experiment.track.length
+    assert m["cross_track_rms_m"] <= 0.05
+    assert m["cross_track_max_m"] <= 0.12
+    assert m["lateral_error_max_m"] <= 0.02
+    assert m["switching_norm_max"] <= 0.02
+    assert m["switching_norm_max"] < result.experiment.scenario["adaptation.switching_gain_max"]
+    assert m["gains_within_bounds"] is True
+    assert 230 <= m["sim_time_s"] <= 255
+    assert m["speed_error_rms_mps"] < 0.2
+
+
+def test_the_car_slips_like_a_real_car_in_the_run():
+    """Side-slip at the CG changes sign between low and high speed corners (tyre slip):
+    a no-slip car would keep β = lr/R > 0 in every right-hand corner."""
+    result, _ = drive("gaydon")
+    tr = result.trace
+    corner = np.abs(tr["kappa_des"]) > 0.009
+    beta = tr["vy"][corner] / tr["vx"][corner]
+    assert np.abs(beta).max() > 1e-3
+
+
+def test_same_scenario_twice_gives_the_same_trace():
+    a = run(Experiment.build(load_scenario("gaydon", ["simulation.time_limit=40"])))
+    b = run(Experiment.build(load_scenario("gaydon", ["simulation.time_limit=40"])))
+    assert a.trace.ticks == b.trace.ticks > 0
+    assert a.trace.sha256() == b.trace.sha256()
+
+
+def test_robustness_cases_match_the_nominal_run():
+    cases = {name: drive(name) for name in ("gaydon-no-actuator", "gaydon",
+                                            "gaydon-slow-actuator")}
+    nominal = cases["gaydon"][1]["cross_track_rms_m"]
+    for name, (result, m) in cases.items():
+        assert m["status"] == "finished", name
+        assert 0.8 * nominal <= m["cross_track_rms_m"] <= 1.25 * nominal, name
+        limits = result.experiment.scenario["controller_model"]
+        assert m["steer_max_rad"] < limits["steer_limit"]
+        rate = np.abs(np.diff(result.trace["steer_cmd"])) / 0.01
+        assert rate.max() < limits["steer_rate_limit"], name
+    diff = steer_max_difference(cases["gaydon"][0], [cases["gaydon-no-actuator"][0],
+                                                     cases["gaydon-slow-actuator"][0]])
+    assert diff < 0.01  # "virtually identical" steering
+
+
+@pytest.mark.parametrize("name", ["gaydon-wet", "gaydon-split"])
+def test_low_friction_gaydon_stays_on_the_road(name):
+    _, m = drive(name)
+    assert m["status"] == "finished"
+
+
+def test_split_mu_patch_reaches_the_right_hand_wheels():
+    result, _ = drive("gaydon-split")
+    tr = result.trace
+    front_in = (tr["s"] + 1.2 > 3400) & (tr["s"] + 1.2 < 3580)
+    assert front_in.sum() > 500
+    assert np.all(tr["mu_fr"][front_in] == 0.3) and np.all(tr["mu_fl"][front_in] == 1.0)
+    assert np.all(tr["mu_fr"][tr["s"] < 3300] == 1.0)
+
+
+def test_brands_hatch_lap():
+    _, m = drive("brands-hatch")
+    assert m["status"] == "finished"
+    assert m["cross_track_rms_m"] <= 0.10
+    assert m["cross_track_max_m"] <= 0.40
+
+
+def test_gaydon_limit_runs_to_an_outcome():
+    _, m = drive("gaydon-limit")
+    assert m["status"] in ("finished", "left_road")
+    assert m["lateral_accel_max_mps2"] > 2.5  # it really is a spirited run
+
+
+def test_leaving_the_road_ends_the_run_with_that_status():
+    # Steering limited to 1 mrad cannot take the first corner.
+    result, m = drive("gaydon", "controller_model.steer_limit=0.001")
+    assert m["status"] == "left_road"
+    assert result.trace.ticks < 30000
+
+
+def test_emrac_sim_run_with_no_arguments(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "sim", "run", "--quiet"], cwd=tmp_path,
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    metrics = json.loads((tmp_path / "runs" / "gaydon" / "metrics.json").read_text())
+    assert metrics["status"] == "finished"
+    assert (tmp_path / "runs" / "gaydon" / "run.rrd").stat().st_size > 1e5
+    expected = {"scenario", "track", "controller", "status", "sim_time_s", "wall_time_s",
+                "real_time_factor", "distance_m", "ticks", "cross_track_rms_m",
+                "cross_track_max_m", "lateral_error_max_m", "model_error_rms",
+                "heading_error_rms_rad", "steer_max_rad", "steer_rate_rms_rad_s",
+                "lateral_accel_max_mps2", "speed_error_rms_mps", "switching_norm_max",
+                "gains_within_bounds", "trace_sha256"}
+    assert set(metrics) == expected
+    assert set(metrics["model_error_rms"]) == {"vy", "rz", "eta_e", "dpsi", "delta"}
+    # bit-identical to the in-process run of the same scenario
+    assert metrics["trace_sha256"] == drive("gaydon")[1]["trace_sha256"]
