@@ -1,0 +1,140 @@
+"""Rerun recordings read back offline: layout, one row per tick, poses, meshes, validity."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rerun as rr
+from rerun.chunk import RrdReader
+
+import tracks
+from sim.commands import write_recording
+from sim.runner import Experiment, run
+from sim.scenario import load_scenario
+
+LAYOUT = [
+    "/world/track/road", "/world/track/verge", "/world/track/markings",
+    "/world/track/centreline", "/world/track/start_line", "/world/car", "/world/car/body",
+    "/world/car/wheel_fl", "/world/car/wheel_fr", "/world/car/wheel_rl", "/world/car/wheel_rr",
+    "/world/car_path", "/emrac/states/vy", "/emrac/states/rz", "/emrac/states/eta_e",
+    "/emrac/states/dpsi", "/emrac/states/delta", "/emrac/gains/state",
+    "/emrac/gains/reference", "/emrac/gains/switching", "/emrac/switching", "/steering",
+    "/curvature", "/speed", "/tracking/cross_track_error",
+]
+SERIES = [p for p in LAYOUT if not p.startswith("/world")]
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    rr.set_strict_mode(True)
+    result = run(Experiment.build(load_scenario("gaydon", ["simulation.time_limit=30"])))
+    path = tmp_path_factory.mktemp("rec") / "run.rrd"
+    write_recording(path, [("gaydon", result)])
+    chunks: dict[str, list] = {}
+    for chunk in RrdReader(path).stream():
+        chunks.setdefault(chunk.entity_path, []).append(chunk)
+    return result, path, chunks
+
+
+def _temporal(chunks, path):
+    return [c for c in chunks[path] if not c.is_static]
+
+
+def _column(chunks, path, name):
+    values = []
+    for c in _temporal(chunks, path):
+        values.extend(c.to_record_batch().column(name).to_pylist())
+    return values
+
+
+def test_every_entity_of_the_layout_exists(recorded):
+    _, _, chunks = recorded
+    missing = [p for p in LAYOUT if p not in chunks]
+    assert not missing
+
+
+def test_time_series_have_one_row_per_tick_on_both_timelines(recorded):
+    result, _, chunks = recorded
+    ticks = result.trace.ticks
+    assert ticks == 3001  # 30 s at 10 ms, the run ended at its time limit
+    for path in SERIES + ["/world/car"]:
+        rows = sum(c.num_rows for c in _temporal(chunks, path))
+        assert rows == ticks, path
+        names = set(_temporal(chunks, path)[0].timeline_names)
+        assert {"tick", "sim_time"} <= names, path
+    states = np.array(_column(chunks, "/emrac/states/eta_e", "Scalars:scalars"))
+    x, xm = result.trace["ctrl_x"][:, 2], result.trace["ctrl_xm"][:, 2]
+    np.testing.assert_allclose(states[:, 0], xm)
+    np.testing.assert_allclose(states[:, 1], x)
+    np.testing.assert_allclose(states[:, 2], xm - x)
+
+
+def test_car_yaw_in_the_recording_is_the_simulated_yaw(recorded):
+    result, _, chunks = recorded
+    quats = np.array([q[0] for q in _column(chunks, "/world/car", "Transform3D:quaternion")])
+    x, y, z, w = quats.T
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    diff = np.angle(np.exp(1j * (yaw - result.trace["yaw"])))
+    assert np.abs(diff).max() < 1e-6  # float32 in the file
+    assert abs(result.trace["yaw"][0] - math.radians(-30)) < 0.01
+
+
+def test_track_mesh_has_its_triangles(recorded):
+    _, _, chunks = recorded
+    mesh = tracks.road_mesh(tracks.gaydon())
+    for path, part in (("/world/track/road", mesh.road), ("/world/track/verge", mesh.verge),
+                       ("/world/track/markings", mesh.markings)):
+        batch = chunks[path][0].to_record_batch()
+        faces = batch.column("Mesh3D:triangle_indices").to_pylist()[0]
+        assert len(faces) == len(part.faces) > 1000
+
+
+def test_front_wheels_show_the_steering(recorded):
+    result, _, chunks = recorded
+    quats = np.array([q[0] for q in _column(chunks, "/world/car/wheel_fl",
+                                            "Transform3D:quaternion")])
+    angle = 2 * np.arctan2(quats[:, 2], quats[:, 3])
+    steer = result.trace["steer_applied"]
+    busy = np.abs(steer) > 0.01
+    assert busy.any()
+    assert np.all(np.sign(angle[busy]) == np.sign(steer[busy]))
+
+
+def test_rerun_verify_accepts_the_file(recorded):
+    _, path, _ = recorded
+    rerun_cli = Path(sys.executable).parent / "rerun"
+    out = subprocess.run([str(rerun_cli), "rrd", "verify", str(path)], capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+
+
+def test_several_runs_share_one_recording(tmp_path):
+    a = run(Experiment.build(load_scenario("gaydon", ["simulation.time_limit=5"])))
+    b = run(Experiment.build(load_scenario("gaydon-slow-actuator",
+                                           ["simulation.time_limit=5"])))
+    path = tmp_path / "both.rrd"
+    write_recording(path, [("gaydon", a), ("gaydon-slow-actuator", b)])
+    paths = {c.entity_path for c in RrdReader(path).stream()}
+    for case in ("gaydon", "gaydon-slow-actuator"):
+        assert f"/cases/{case}/steering" in paths
+        assert f"/cases/{case}/world/car" in paths
+
+
+def test_a_failed_write_leaves_no_file(tmp_path, monkeypatch):
+    import viz.recorder
+
+    result = run(Experiment.build(load_scenario("gaydon", ["simulation.time_limit=2"])))
+
+    def boom(*_a, **_k):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(viz.recorder, "_log_run", boom)
+    target = tmp_path / "x.rrd"
+    with pytest.raises(RuntimeError):
+        write_recording(target, [("gaydon", result)])
+    assert list(tmp_path.iterdir()) == []
