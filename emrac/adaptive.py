@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from operator import mul, sub
 
 import numpy as np
 
@@ -54,10 +55,22 @@ class AdaptationGains:
             raise ValueError("switching_width ε must be > 0")
 
 
+def _record_layout(n: int) -> dict[str, tuple[int, ...]]:
+    """x, xm, xe (= xm − x), ye, K, KR, KN, φN, u, ΔK, ΔKR: the per-tick record."""
+    return {"x": (n,), "xm": (n,), "xe": (n,), "ye": (), "K": (n,), "KR": (), "KN": (),
+            "phi": (), "u": (), "delta_K": (n,), "delta_KR": ()}
+
+
 class Emrac:
-    """EMRAC steering controller behind the shared ``Controller`` interface."""
+    """EMRAC steering controller behind the shared ``Controller`` interface.
+
+    A tick works on plain Python floats: with five states, numpy's per-call overhead
+    would cost more than the arithmetic (one numpy interpolation of the packed design row
+    is the exception). The vectors are exposed as arrays for inspection.
+    """
 
     name = "emrac"
+    needs_front_axle = False
 
     def __init__(self, params: VehicleParams, period: float = 0.01,
                  gains: AdaptationGains | None = None, weights: DesignWeights | None = None,
@@ -69,24 +82,51 @@ class Emrac:
         self.weights = weights or DesignWeights()
         self.adapt = adapt
         self.schedule: DesignSchedule = cached_schedule(params, period, self.weights)
-        n = self.n = params.state_size
-        self._row = np.empty(self.schedule.table.shape[1])
-        self.x, self.xm, self.xe = np.zeros(n), np.zeros(n), np.zeros(n)
-        self.delta_gain = np.zeros(n)  # ΔKI = KI − K0(vx)
-        self.K = np.zeros(n)
-        self._bound = np.zeros(n)
-        self._tmp = np.zeros(n)
+        self.n = params.state_size
+        self._layout = _record_layout(self.n)
         self._use_measured_steering = params.actuator_model == "lag"
         tau = params.actuator_time_constant
         self._actuator_decay = {"lag": math.exp(-period / tau) if tau > 0 else 0.0,
                                 "pade": math.exp(-2 * period / tau) if tau > 0 else 0.0,
                                 "none": 0.0}[params.actuator_model]
+        self._prepare_tables()
         self.reset()
+
+    def _prepare_tables(self) -> None:
+        """The schedule's packed rows extended with the gain bounds b|K0| and b|KR0|.
+        Bounds are interpolated from the grid's bounds (an upper envelope of b|K0(vx)|)."""
+        sch, n, g = self.schedule, self.n, self.gains
+        bound = g.gain_bound * np.abs(sch.table[:, sch.sl_K0])
+        kr_bound = g.gain_bound * np.abs(sch.table[:, sch.sl_KR0])
+        self._table = np.hstack([sch.table, bound, kr_bound[:, None]])
+        self._slopes = np.diff(self._table, axis=0) / np.diff(sch.speeds)[:, None]
+        self._v0, self._dv = float(sch.speeds[0]), float(sch.speeds[1] - sch.speeds[0])
+        if not np.allclose(np.diff(sch.speeds), self._dv):
+            raise ValueError("the EMRAC schedule needs a uniform speed grid")
+        self._inv_dv = 1.0 / self._dv
+        self._last = len(sch.speeds) - 2
+        self._row = np.empty(self._table.shape[1])
+        width = sch.table.shape[1]
+        self._sl = {"K0": sch.sl_K0, "KR0": sch.sl_KR0, "Ce": sch.sl_Ce, "Phi": sch.sl_Phi,
+                    "Gamma": sch.sl_Gamma, "bound": slice(width, width + n),
+                    "kr_bound": width + n}
+        T = self.period
+        self._leak = 1.0 - T * g.leakage
+        self._rate = T * g.alpha
+        self._switch_leak = 1.0 - T * g.switching_leakage
+        self._switch_rate = T * g.switching_rate
+        self._beta = g.beta_ratio * g.alpha if self.adapt else 0.0
+        self._limit = self.params.steer_limit
+        self._max_step = self.params.steer_rate_limit * T
 
     # -- interface -----------------------------------------------------------------------
     def reset(self) -> None:
-        for arr in (self.x, self.xm, self.xe, self.delta_gain, self.K):
-            arr[:] = 0.0
+        n = self.n
+        self._x = [0.0] * n
+        self._xm = [0.0] * n
+        self._xe = [0.0] * n
+        self._K = [0.0] * n
+        self._dk = [0.0] * n  # ΔKI = KI − K0(vx)
         self.delta_reference_gain = 0.0
         self.reference_gain = 0.0
         self.switching_gain = 0.0
@@ -96,89 +136,145 @@ class Emrac:
         self.reference_curvature = 0.0
         self.saturated = False
         self._kappa_prev = 0.0
+        self._eta = self._dpsi = 0.0
         self._started = False
+        self.record_row = [0.0] * (5 * n + 6)
 
     def step(self, m: Measurement) -> float:
-        g, n, T = self.gains, self.n, self.period
+        g, T, n = self.gains, self.period, self.n
         vx = m.vx
-        sch = self.schedule
-        row = sch.row(vx, self._row)
-        K0 = row[sch.sl_K0]
-        KR0 = row[sch.sl_KR0]
-        Ce = row[sch.sl_Ce]
-        x = self.x
+        # Scheduled design at this speed: one numpy interpolation, then plain floats.
+        f = (vx - self._v0) * self._inv_dv
+        i = int(f) if f > 0.0 else 0
+        if i > self._last:
+            i, w = self._last, self._dv
+        else:
+            w = (f - i) * self._dv if f > 0.0 else 0.0
+        row_np = self._row
+        np.multiply(self._slopes[i], w, out=row_np)
+        row_np += self._table[i]
+        row = row_np.tolist()
+        sl = self._sl
+        K0, Ce = row[sl["K0"]], row[sl["Ce"]]
         # 1. The controller's own path states over the last period (forward Euler).
+        x = self._x
         if self._started:
-            x[2] += T * (x[0] + vx * x[3])
-            x[3] += T * (x[1] - vx * self._kappa_prev)
-        x[0], x[1] = m.vy, m.yaw_rate
+            self._eta += T * (x[0] + vx * self._dpsi)
+            self._dpsi += T * (x[1] - vx * self._kappa_prev)
         if n == 5:
             if self._use_measured_steering:
-                x[4] = m.steering
+                delta = m.steering
             elif self._started:
                 a = self._actuator_decay
-                x[4] = a * x[4] + (1.0 - a) * self.u
+                delta = a * x[4] + (1.0 - a) * self.u
+            else:
+                delta = 0.0
+            x = [m.vy, m.yaw_rate, self._eta, self._dpsi, delta]
+        else:
+            x = [m.vy, m.yaw_rate, self._eta, self._dpsi]
+        self._x = x
         kappa = m.reference_curvature
         if not self._started:
-            self.xm[:] = x  # the reference model starts where the car is
+            self._xm = list(x)  # the reference model starts where the car is
             self._started = True
+        xm = self._xm
         # 2.–3. Model-following error and adaptation.
-        xe = np.subtract(self.xm, x, out=self.xe)
-        ye = float(Ce @ xe)
-        adapting = self.adapt and vx >= g.freeze_speed and not self.saturated
-        if adapting:
-            dk = self.delta_gain
-            dk *= 1.0 - T * g.leakage
-            np.multiply(x, T * g.alpha * ye, out=self._tmp)
-            dk += self._tmp
-            np.multiply(np.abs(K0, out=self._bound), g.gain_bound, out=self._bound)
-            np.clip(dk, -self._bound, self._bound, out=dk)
-            dkr = self.delta_reference_gain * (1.0 - T * g.leakage) + T * g.alpha * ye * kappa
-            bound = g.gain_bound * abs(KR0)
-            self.delta_reference_gain = min(max(dkr, -bound), bound)
-            kn = self.switching_gain * (1.0 - T * g.switching_leakage) \
-                + T * g.switching_rate * abs(ye)
-            self.switching_gain = min(max(kn, 0.0), g.switching_gain_max)
-        beta = g.beta_ratio * g.alpha if self.adapt else 0.0
-        K = np.add(K0, self.delta_gain, out=self.K)
-        if beta:
-            np.multiply(x, beta * ye, out=self._tmp)
-            K += self._tmp
-        KR = KR0 + self.delta_reference_gain + beta * ye * kappa
+        xe = list(map(sub, xm, x))
+        ye = sum(map(mul, Ce, xe))
+        dk = self._dk
+        if self.adapt and vx >= g.freeze_speed and not self.saturated:
+            leak, c = self._leak, self._rate * ye
+            bounds = row[sl["bound"]]
+            for k in range(n):
+                v = dk[k] * leak + c * x[k]
+                b = bounds[k]
+                dk[k] = b if v > b else (-b if v < -b else v)
+            dkr = self.delta_reference_gain * leak + c * kappa
+            b = row[sl["kr_bound"]]
+            self.delta_reference_gain = b if dkr > b else (-b if dkr < -b else dkr)
+            kn = self.switching_gain * self._switch_leak + self._switch_rate * abs(ye)
+            kn_max = g.switching_gain_max
+            self.switching_gain = 0.0 if kn < 0.0 else (kn_max if kn > kn_max else kn)
+        by = self._beta * ye
+        K = [k0 + d + by * xk for k0, d, xk in zip(K0, dk, x, strict=True)]
+        KR = row[sl["KR0"]] + self.delta_reference_gain + by * kappa
         phi = self.switching_gain * ye / (abs(ye) + g.switching_width)
         # 4. Output with amplitude and rate saturation.
-        u = float(K @ x) + KR * kappa + phi
-        p = self.params
-        rate = p.steer_rate_limit * T
-        lo = max(-p.steer_limit, self.u - rate)
-        hi = min(p.steer_limit, self.u + rate)
+        u = sum(map(mul, K, x)) + KR * kappa + phi
+        u_prev = self.u
+        lo, hi = u_prev - self._max_step, u_prev + self._max_step
+        if lo < -self._limit:
+            lo = -self._limit
+        if hi > self._limit:
+            hi = self._limit
         self.saturated = u < lo or u > hi
-        u = min(max(u, lo), hi)
-        # 5. Reference model, exact over the next period.
-        xm = self.xm
-        phi_d = row[sch.sl_Phi].reshape(n, n)
-        np.dot(phi_d, xm, out=self._tmp)
-        np.multiply(row[sch.sl_Gamma], kappa, out=xm)
-        xm += self._tmp
+        u = lo if u < lo else (hi if u > hi else u)
+        # 5. Reference model, exact over the next period: xm ← Φ xm + Γ κref.
+        phi_d, gamma = row[sl["Phi"]], row[sl["Gamma"]]
+        self._xm = [sum(map(mul, phi_d[r * n:(r + 1) * n], xm)) + gamma[r] * kappa
+                    for r in range(n)]
+        self._xe, self._K = xe, K
         self.ye, self.reference_gain, self.switching, self.u = ye, KR, phi, u
         self.reference_curvature = kappa
         self._kappa_prev = kappa
+        # The record (x and xm as used this tick: xe = xm − x).
+        self.record_row = [*x, *xm, *xe, ye, *K, KR, self.switching_gain, phi, u, *dk,
+                           self.delta_reference_gain]
         return u
 
     def record_shapes(self) -> dict[str, tuple[int, ...]]:
-        n = self.n
-        return {"x": (n,), "xm": (n,), "xe": (n,), "ye": (), "K": (n,), "KR": (),
-                "KN": (), "phi": (), "u": (), "delta_K": (n,), "delta_KR": ()}
+        return dict(self._layout)
 
     def record(self) -> dict:
-        return {"x": self.x, "xm": self.xm, "xe": self.xe, "ye": self.ye, "K": self.K,
-                "KR": self.reference_gain, "KN": self.switching_gain, "phi": self.switching,
-                "u": self.u, "delta_K": self.delta_gain, "delta_KR": self.delta_reference_gain}
+        out, start = {}, 0
+        for name, shape in self._layout.items():
+            size = shape[0] if shape else 1
+            values = self.record_row[start:start + size]
+            out[name] = np.array(values) if shape else values[0]
+            start += size
+        return out
 
     # -- inspection ----------------------------------------------------------------------
+    @property
+    def x(self) -> np.ndarray:
+        """x = [vy, rz, ηe, Δψ, δa] as used at the last tick."""
+        return np.array(self._x)
+
+    @property
+    def xm(self) -> np.ndarray:
+        """The reference model's state for the next tick."""
+        return np.array(self._xm)
+
+    @property
+    def delta_gain(self) -> np.ndarray:
+        """ΔK = KI − K0(vx), the adapted deviation of the state gains."""
+        return np.array(self._dk)
+
+    @property
+    def K(self) -> np.ndarray:
+        return np.array(self._K)
+
+    def bounds_at(self, vx: float) -> tuple[np.ndarray, float]:
+        """The element-wise bounds on ΔK and ΔKR at speed ``vx``: the grid's b|K0|, b|KR0|
+        interpolated (the same bounds the adaptation clamps to)."""
+        speeds = self.schedule.speeds
+        v = min(max(vx, speeds[0]), speeds[-1])
+        sl = self._sl
+        cols = range(sl["bound"].start, sl["bound"].stop)
+        upper = np.array([np.interp(v, speeds, self._table[:, c]) for c in cols])
+        return upper, float(np.interp(v, speeds, self._table[:, sl["kr_bound"]]))
+
+    def bounds_along(self, vx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``bounds_at`` for an array of speeds (for checking a trace)."""
+        speeds = self.schedule.speeds
+        v = np.clip(vx, speeds[0], speeds[-1])
+        sl = self._sl
+        cols = range(sl["bound"].start, sl["bound"].stop)
+        upper = np.stack([np.interp(v, speeds, self._table[:, c]) for c in cols], axis=1)
+        return upper, np.interp(v, speeds, self._table[:, sl["kr_bound"]])
+
     def gains_within_bounds(self, vx: float) -> bool:
-        d = self.schedule.at(max(vx, 1e-3))
-        g = self.gains
-        ok_k = np.all(np.abs(self.delta_gain) <= g.gain_bound * np.abs(d["K0"]) + 1e-12)
-        ok_kr = abs(self.delta_reference_gain) <= g.gain_bound * abs(d["KR0"]) + 1e-12
-        return bool(ok_k and ok_kr and 0.0 <= self.switching_gain <= g.switching_gain_max)
+        upper, kr_bound = self.bounds_at(vx)
+        ok_k = bool(np.all(np.abs(self.delta_gain) <= upper + 1e-12))
+        ok_kr = abs(self.delta_reference_gain) <= kr_bound + 1e-12
+        return ok_k and ok_kr and 0.0 <= self.switching_gain <= self.gains.switching_gain_max

@@ -2,14 +2,17 @@
 
 A simulator (or a test's linear plant) fills a ``Measurement`` each control tick and calls
 ``step``; the controller returns the road-wheel angle command. ``record`` lists the
-per-tick values a user wants to plot, as fixed-size arrays or floats, so a runner can
-pre-allocate a columnar trace (``record_shapes``) and copy them in without allocating.
+per-tick values a user wants to plot, as fixed-size arrays or floats; ``record_row`` holds
+the same values packed flat in ``record_shapes`` order, so a runner can pre-allocate a
+columnar trace and copy one row per tick without allocating.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from typing import Protocol
+
+import numpy as np
 
 
 @dataclass(slots=True)
@@ -42,6 +45,8 @@ class Controller(Protocol):
 
     name: str
     period: float
+    record_row: np.ndarray
+    needs_front_axle: bool  # whether the runner must measure ``front_axle_offset``
 
     def reset(self) -> None: ...
 

@@ -11,7 +11,7 @@ import numpy as np
 from .scene import FRONT, WHEELS
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class VehicleState:
     """The car's state in ISO 8855 terms, read from qpos/qvel (never from derived fields,
     which are one physics step stale after ``mj_step``).
@@ -101,7 +101,9 @@ class Car:
 
     # -- state ---------------------------------------------------------------------------
     def state(self) -> VehicleState:
-        q, v, a = self.data.qpos, self.data.qvel, self.data.qacc
+        d = self.data
+        # Plain floats: numpy scalar arithmetic is several times slower per operation.
+        q, v, a = d.qpos.tolist(), d.qvel.tolist(), d.qacc.tolist()
         i, j = self._qpos, self._qvel
         qw, qx, qy, qz = q[i + 3], q[i + 4], q[i + 5], q[i + 6]
         # Body axes in world coordinates (columns of the rotation matrix).
@@ -117,16 +119,16 @@ class Car:
         steer = 0.5 * (q[self._steer_q[0]] + q[self._steer_q[1]])
         s = self._spin_v
         return VehicleState(
-            x=float(q[i]), y=float(q[i + 1]), z=float(q[i + 2]),
+            x=q[i], y=q[i + 1], z=q[i + 2],
             yaw=math.atan2(r10, r00),
             roll=math.atan2(r21, r22),
             pitch=-math.asin(max(-1.0, min(1.0, r20))),
-            vx=float(r00 * wx + r10 * wy + r20 * wz),
-            vy=float(r01 * wx + r11 * wy + r21 * wz),
-            yaw_rate=float(v[j + 5]),
-            steering=float(steer),
-            lateral_accel=float(r01 * ax + r11 * ay + r21 * az),
-            wheel_speeds=(float(v[s[0]]), float(v[s[1]]), float(v[s[2]]), float(v[s[3]])),
+            vx=r00 * wx + r10 * wy + r20 * wz,
+            vy=r01 * wx + r11 * wy + r21 * wz,
+            yaw_rate=v[j + 5],
+            steering=steer,
+            lateral_accel=r01 * ax + r11 * ay + r21 * az,
+            wheel_speeds=(v[s[0]], v[s[1]], v[s[2]], v[s[3]]),
         )
 
     # -- commands ------------------------------------------------------------------------

@@ -50,10 +50,10 @@ class Plant:
         return self.car.state()
 
     def advance(self, steering: float, torque: float, mu: tuple[float, float, float, float],
-                nstep: int) -> None:
-        """Apply commands and tyre settings, then run ``nstep`` physics steps."""
-        state_vx = self._forward_speed()
-        self.tyres.update(state_vx, mu)
+                nstep: int, vx: float | None = None) -> None:
+        """Apply commands and tyre settings, then run ``nstep`` physics steps. ``vx`` (the
+        forward speed that schedules the tyres) is measured here unless given."""
+        self.tyres.update(self._forward_speed() if vx is None else vx, mu)
         self.car.set_steering(steering)
         self.car.set_torque(torque)
         self._apply_drag()

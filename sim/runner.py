@@ -164,8 +164,8 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
     if max_ticks is not None:
         ticks = min(ticks, max_ticks)
     trace = Trace.allocate(ticks, controller.record_shapes())
-    rec_names = list(controller.record_shapes())
-    rec_arrays = [trace.controller[k] for k in rec_names]
+    ctrl_rows = trace.controller_rows
+    needs_front = controller.needs_front_axle
 
     # Fast scalar lookups on the uniform grids.
     v_prof = exp.profile.speed.tolist()
@@ -190,6 +190,7 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
         w = f - int(f)
         return values[i] + (values[j] - values[i]) * w
 
+    stall_speed, stall_time = sc["simulation.stall_speed"], sc["simulation.stall_time"]
     uniform_mu = not exp.friction.patches
     mu0 = exp.friction.mu
     half_track, lf, lr = 0.5 * geometry.track_width, geometry.lf, geometry.lr
@@ -209,7 +210,7 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
     hint_la = hint
     laps_done, s_prev = 0, 0.0
     slow_since = None
-    t_proj = t_plan = t_ctrl = 0.0
+    t_proj = t_plan = t_ctrl = t_phys = 0.0
     clock = time.perf_counter
     timing = timers is not None
     prog = _Progress(total_distance, progress)
@@ -237,12 +238,19 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
             s_prev = s
             distance = laps_done * length + s
             cos_yaw, sin_yaw = math.cos(st.yaw), math.sin(st.yaw)
-            cross_track, _ = projector.lateral_offset_along(st.x, st.y, st.yaw, hint)
+            # ηxt along the car's lateral axis: −d / cos Δψ on the path's local tangent
+            # (within 0.2 mm of the exact line intersection on Brands Hatch, and cheaper).
+            dpsi = proj.heading_error
+            if -0.3 < dpsi < 0.3 and -2.0 < proj.lateral_offset < 2.0:
+                cross_track = -proj.lateral_offset / math.cos(dpsi)
+            else:
+                cross_track, _ = projector.lateral_offset_along(st.x, st.y, st.yaw, hint)
             xi = planner.distance_ahead_of_cg(vx)
             eta_la, hint_la = projector.lateral_offset_along(
                 st.x + xi * cos_yaw, st.y + xi * sin_yaw, st.yaw, hint_la)
-            front_offset, _ = projector.lateral_offset_along(
-                st.x + lf * cos_yaw, st.y + lf * sin_yaw, st.yaw, hint)
+            if needs_front:
+                meas.front_axle_offset, _ = projector.lateral_offset_along(
+                    st.x + lf * cos_yaw, st.y + lf * sin_yaw, st.yaw, hint)
             if timing:
                 t1 = clock()
                 t_proj += t1 - t0
@@ -254,7 +262,6 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
             meas.reference_curvature = kappa_ref
             meas.lookahead_offset = eta_la
             meas.lookahead_distance = lr + xi
-            meas.front_axle_offset = front_offset
             meas.heading_error = proj.heading_error
             kappa_des = sample(kappa_list, s)
             meas.path_curvature = kappa_des
@@ -276,9 +283,7 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
                       st.yaw_rate / vx if vx > 0.5 else 0.0, steer_cmd, st.steering,
                       cross_track, proj.lateral_offset, proj.heading_error, eta_la, v_des,
                       st.lateral_accel, torque, mu[0], mu[1], mu[2], mu[3])
-            rec = controller.record()
-            for name, arr in zip(rec_names, rec_arrays, strict=True):
-                arr[k] = rec[name]
+            ctrl_rows[k] = controller.record_row
             k += 1
             # End conditions, judged on this tick's state.
             d = proj.lateral_offset
@@ -288,9 +293,9 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
                 break
             if distance >= total_distance:
                 break
-            if vx < sc["simulation.stall_speed"]:
+            if vx < stall_speed:
                 slow_since = k * period if slow_since is None else slow_since
-                if k * period - slow_since >= sc["simulation.stall_time"]:
+                if k * period - slow_since >= stall_time:
                     status = "stalled"
                     break
             else:
@@ -298,7 +303,12 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
             if interrupt.hit:
                 status = "interrupted"
                 break
-            plant.advance(steer_cmd, torque, mu, nstep)
+            if timing:
+                t4 = clock()
+                plant.advance(steer_cmd, torque, mu, nstep, vx)
+                t_phys += clock() - t4
+            else:
+                plant.advance(steer_cmd, torque, mu, nstep, vx)
             if warnings:
                 status = "mujoco_warning"
                 break
@@ -314,8 +324,8 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
     trace.meta = {"scenario": sc.name, "track": track.name,
                   "controller": exp.controller_name, "control_period": period}
     if timers is not None:
-        timers.update(projection=t_proj, planner=t_plan, controller=t_ctrl, wall=wall,
-                      ticks=k)
+        timers.update(projection=t_proj, planner=t_plan, controller=t_ctrl, physics=t_phys,
+                      wall=wall, ticks=k)
     within = True
     if hasattr(controller, "gains_within_bounds") and k:
         within = _gains_within_bounds(controller, trace)
@@ -325,16 +335,10 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
 
 def _gains_within_bounds(controller, trace: Trace) -> bool:
     """Every tick's adapted gains inside their element-wise bounds (checked on the trace
-    against the scheduled nominal design at each tick's speed)."""
-    g = controller.gains
-    sch = controller.schedule
-    vx = trace["vx"]
-    speeds = np.clip(vx, sch.speeds[0], sch.speeds[-1])
-    K0 = np.stack([np.interp(speeds, sch.speeds, sch.table[:, i])
-                   for i in range(controller.n)], axis=1)
-    KR0 = np.interp(speeds, sch.speeds, sch.table[:, controller.n])
-    ok = np.all(np.abs(trace["ctrl_delta_K"]) <= g.gain_bound * np.abs(K0) + 1e-9)
-    ok &= bool(np.all(np.abs(trace["ctrl_delta_KR"]) <= g.gain_bound * np.abs(KR0) + 1e-9))
+    against the controller's bounds at each tick's speed)."""
+    upper, kr_bound = controller.bounds_along(trace["vx"])
+    ok = bool(np.all(np.abs(trace["ctrl_delta_K"]) <= upper + 1e-9))
+    ok &= bool(np.all(np.abs(trace["ctrl_delta_KR"]) <= kr_bound + 1e-9))
     kn = trace["ctrl_KN"]
-    ok &= bool(np.all((kn >= 0) & (kn <= g.switching_gain_max + 1e-15)))
-    return bool(ok)
+    ok &= bool(np.all((kn >= 0) & (kn <= controller.gains.switching_gain_max + 1e-15)))
+    return ok

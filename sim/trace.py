@@ -18,18 +18,31 @@ SCALARS = (
 
 @dataclass
 class Trace:
-    """``scalars`` (ticks × len(SCALARS)) and the controller's record columns in
-    ``controller``; ``ticks`` rows are valid (a run that ends early is cut there)."""
+    """``scalars`` (ticks × len(SCALARS)) and the controller's flat record rows
+    ``controller_rows`` (ticks × width, split by ``shapes`` into ``controller``);
+    ``ticks`` rows are valid (a run that ends early is cut there)."""
 
     scalars: np.ndarray
-    controller: dict[str, np.ndarray]
+    controller_rows: np.ndarray
+    shapes: dict[str, tuple[int, ...]]
     ticks: int = 0
     meta: dict = field(default_factory=dict)
 
     @classmethod
     def allocate(cls, ticks: int, shapes: dict[str, tuple[int, ...]]) -> Trace:
-        return cls(np.zeros((ticks, len(SCALARS))),
-                   {k: np.zeros((ticks, *s)) for k, s in shapes.items()})
+        width = sum(int(np.prod(s)) if s else 1 for s in shapes.values())
+        return cls(np.zeros((ticks, len(SCALARS))), np.zeros((ticks, width)), dict(shapes))
+
+    @property
+    def controller(self) -> dict[str, np.ndarray]:
+        """The controller's record columns by name (views into ``controller_rows``)."""
+        out, start = {}, 0
+        for name, shape in self.shapes.items():
+            size = int(np.prod(shape)) if shape else 1
+            block = self.controller_rows[:, start:start + size]
+            out[name] = block.reshape(-1, *shape) if shape else block[:, 0]
+            start += size
+        return out
 
     def __getitem__(self, name: str) -> np.ndarray:
         """A scalar column by name, or a controller column as ``ctrl_<name>``."""
@@ -44,7 +57,7 @@ class Trace:
 
     def truncate(self) -> None:
         self.scalars = self.scalars[: self.ticks].copy()
-        self.controller = {k: v[: self.ticks].copy() for k, v in self.controller.items()}
+        self.controller_rows = self.controller_rows[: self.ticks].copy()
 
     def sha256(self) -> str:
         """A hash of every array's bytes, in a fixed order: equal hashes mean a

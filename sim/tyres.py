@@ -76,6 +76,11 @@ class TyreModel:
         self.pairs = np.array([model.pair(f"tyre_{w}_floor").id for w in WHEELS])
         self.gain = self._calibrate(model, data) if settings.mode == "scheduled" else None
         self._mu = [None] * 4
+        if self.gain is not None:
+            model.pair_solreffriction[self.pairs, 1] = 1.0
+        # Contiguous pair ids: set all four time constants with one strided numpy write.
+        assert np.array_equal(self.pairs, np.arange(self.pairs[0], self.pairs[0] + 4))
+        self._timeconst = model.pair_solreffriction[self.pairs[0]:self.pairs[0] + 4, 0]
 
     def _calibrate(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
         """k per wheel (s²/m) from the compiled car's own friction regularisers R, read at
@@ -101,10 +106,10 @@ class TyreModel:
     def update(self, vx: float, mu: tuple[float, float, float, float]) -> None:
         m = self.model
         if self.gain is not None:
-            timeconst = max(vx, SCHEDULE_MIN_SPEED)
-            for k, pair in enumerate(self.pairs):
-                m.pair_solreffriction[pair, 0] = self.gain[k] * timeconst
-                m.pair_solreffriction[pair, 1] = 1.0
+            np.multiply(self.gain, max(vx, SCHEDULE_MIN_SPEED), out=self._timeconst)
+        if mu[0] == self._mu[0] and mu[1] == self._mu[1] and mu[2] == self._mu[2] \
+                and mu[3] == self._mu[3]:
+            return
         for k, pair in enumerate(self.pairs):
             if mu[k] != self._mu[k]:
                 m.pair_friction[pair, 0] = m.pair_friction[pair, 1] = mu[k]

@@ -199,3 +199,18 @@ def test_vehicle_params_are_validated():
     with pytest.raises(ValueError, match="actuator_time_constant"):
         VehicleParams(actuator_time_constant=0.0)
     assert math.isclose(VehicleParams().max_curvature, math.tan(0.5) / 2.8)
+
+
+def test_record_matches_the_inspectable_state():
+    ctrl = Emrac(NOMINAL)
+    m = emrac.Measurement(vx=15.0, vy=0.02, yaw_rate=0.01, steering=0.005,
+                          reference_curvature=0.004)
+    for _ in range(20):
+        ctrl.step(m)
+    rec = ctrl.record()
+    assert set(rec) == set(ctrl.record_shapes())
+    np.testing.assert_allclose(rec["xe"], rec["xm"] - rec["x"])
+    np.testing.assert_allclose(rec["delta_K"], ctrl.delta_gain)
+    assert rec["u"] == ctrl.u and rec["KN"] == ctrl.switching_gain
+    width = sum(s[0] if s else 1 for s in ctrl.record_shapes().values())
+    assert len(ctrl.record_row) == width

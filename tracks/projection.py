@@ -53,7 +53,7 @@ class TrackProjector:
     def _clamp(self, i: int) -> int:
         if self._closed:
             return i % self._n
-        return min(max(i, 0), self._n - 2)
+        return 0 if i < 0 else (self._n - 2 if i > self._n - 2 else i)
 
     def _can_step_back(self, i: int) -> bool:
         return self._closed or i > 0
@@ -121,7 +121,7 @@ class TrackProjector:
             f = ex * cx + ey * cy
             df = -(dx * cx + dy * cy) + turn * (ey * cx - ex * cy)
             t -= f / df
-        tc = min(max(t, 0.0), 1.0)
+        tc = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
         psi_path = psi_i + turn * t
         ex, ey = rx - t * dx, ry - t * dy
         kappa = self._kappa[i] + (self._kappa[j] - self._kappa[i]) * tc
@@ -172,7 +172,7 @@ class TrackProjector:
         dx, dy = X[j] - ax, Y[j] - ay
         qx, qy = ax + t * dx, ay + t * dy
         offset = (qy - y) * ex - (qx - x) * ey
-        tc = min(max(t, 0.0), 1.0)
+        tc = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
         kappa = self._kappa[i] + (self._kappa[j] - self._kappa[i]) * tc
         offset += 0.5 * kappa * (dx * dx + dy * dy) * tc * (1.0 - tc)
         return offset, i

@@ -1,0 +1,110 @@
+"""``emrac-sim bench``: the closed loop's speed against raw MuJoCo stepping of the same
+compiled scene, measured interleaved in one process (shared machines are noisy: compare
+ratios, not absolutes)."""
+
+from __future__ import annotations
+
+import json
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import mujoco
+
+from tracks import InputError
+
+from .runner import Experiment, run
+from .scenario import load_scenario
+
+
+def _raw(exp: Experiment, ticks: int, nstep: int) -> float:
+    """Wall time of ``ticks`` × mj_step(nstep) with constant controls: the car rolling at
+    its start speed with the tyre softness of that speed, nothing else in Python."""
+    plant, track = exp.plant, exp.track
+    x, y = track.position_at(0.0)
+    v0 = float(exp.profile.at(0.0))
+    plant.place(float(x), float(y), float(track.heading_at(0.0)), v0)
+    plant.tyres.update(v0, (exp.friction.mu,) * 4)
+    plant.car.set_steering(0.0)
+    plant.car.set_torque(plant.rolling_torque)
+    m, d = plant.model, plant.data
+    step = mujoco.mj_step
+    t0 = time.perf_counter()
+    for _ in range(ticks):
+        step(m, d, nstep=nstep)
+    return time.perf_counter() - t0
+
+
+def benchmark(scenario: str = "gaydon", ticks: int = 5000, repeats: int = 3) -> dict:
+    if ticks < 1 or repeats < 1:
+        raise InputError("bench", f"--ticks and --repeats must be ≥ 1, found {ticks}, "
+                         f"{repeats}")
+    from .commands import write_recording
+
+    sc = load_scenario(scenario)
+    exp = Experiment.build(sc)
+    dt = sc["simulation.timestep"]
+    nstep = int(round(sc["simulation.control_period"] / dt))
+    raw, closed, recorded = [], [], []
+    parts: dict[str, list[float]] = {k: [] for k in ("projection", "planner", "controller",
+                                                      "other")}
+    ran_ticks = ticks
+    with tempfile.TemporaryDirectory() as tmp:
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            result = run(exp, max_ticks=ticks)
+            closed.append(time.perf_counter() - t0)
+            ran_ticks = result.trace.ticks
+            raw.append(_raw(exp, ran_ticks, nstep))
+            t0 = time.perf_counter()
+            result = run(exp, max_ticks=ticks)
+            write_recording(Path(tmp) / "bench.rrd", [(sc.name, result)])
+            recorded.append(time.perf_counter() - t0)
+            timers: dict = {}  # a separate, instrumented run for the per-tick parts
+            run(exp, max_ticks=ticks, timers=timers)
+            # Per tick, in the instrumented run: the project's parts and the rest of its
+            # Python work (everything but the physics).
+            n = timers["ticks"]
+            other = timers["wall"] - timers["physics"] - timers["projection"] - \
+                timers["planner"] - timers["controller"]
+            for key, value in (("projection", timers["projection"]),
+                               ("planner", timers["planner"]),
+                               ("controller", timers["controller"]), ("other", other)):
+                parts[key].append(1e6 * value / n)
+    steps = ran_ticks * nstep
+    med = statistics.median
+    raw_rate = steps / med(raw)
+    closed_rate = steps / med(closed)
+    rec_rate = steps / med(recorded)
+    return {
+        "scenario": sc.name,
+        "timestep_s": dt,
+        "physics_steps": steps,
+        "raw_steps_per_s": raw_rate,
+        "closed_loop_steps_per_s": closed_rate,
+        "closed_loop_recording_steps_per_s": rec_rate,
+        "ratio": closed_rate / raw_rate,
+        "ratio_recording": rec_rate / raw_rate,
+        "real_time_factor": ran_ticks * sc["simulation.control_period"] / med(closed),
+        "recording_overhead": med(recorded) / med(closed) - 1.0,
+        "per_tick_us": {k: med(v) for k, v in parts.items()},
+    }
+
+
+def cmd_bench(args) -> int:
+    result = benchmark(args.scenario, args.ticks, args.repeats)
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    print(f"scenario {result['scenario']}, timestep {result['timestep_s'] * 1e3:g} ms, "
+          f"{result['physics_steps']} physics steps, medians of {args.repeats} interleaved runs")
+    print(f"  raw mj_step                 {result['raw_steps_per_s']:10.0f} steps/s")
+    print(f"  closed loop                 {result['closed_loop_steps_per_s']:10.0f} steps/s"
+          f"   ratio {result['ratio']:.2f}   {result['real_time_factor']:.0f}× real time")
+    print(f"  closed loop with recording  {result['closed_loop_recording_steps_per_s']:10.0f}"
+          f" steps/s   ratio {result['ratio_recording']:.2f}   recording overhead "
+          f"{100 * result['recording_overhead']:.1f} %")
+    tick = result["per_tick_us"]
+    print("  per tick (µs): " + ", ".join(f"{k} {v:.1f}" for k, v in tick.items()))
+    return 0

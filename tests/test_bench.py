@@ -1,0 +1,29 @@
+"""The benchmark runs and reports its figures (their size is for the README, not a test)."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+
+def test_bench_smoke():
+    out = subprocess.run([sys.executable, "-m", "sim", "bench", "--ticks", "50",
+                          "--repeats", "1", "--json"], capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr
+    result = json.loads(out.stdout)
+    assert set(result) == {"scenario", "timestep_s", "physics_steps", "raw_steps_per_s",
+                           "closed_loop_steps_per_s", "closed_loop_recording_steps_per_s",
+                           "ratio", "ratio_recording", "real_time_factor",
+                           "recording_overhead", "per_tick_us"}
+    assert set(result["per_tick_us"]) == {"projection", "planner", "controller", "other"}
+    assert result["scenario"] == "gaydon" and result["physics_steps"] == 250
+    for key in ("raw_steps_per_s", "closed_loop_steps_per_s",
+                "closed_loop_recording_steps_per_s", "ratio", "ratio_recording",
+                "real_time_factor"):
+        assert math.isfinite(result[key]) and result[key] > 0, key
+    assert math.isfinite(result["recording_overhead"])
+    for value in result["per_tick_us"].values():
+        assert math.isfinite(value) and value > 0
