@@ -29,7 +29,8 @@ from .speed_control import SpeedController
 from .trace import Trace
 from .tyres import FrictionMap, FrictionPatch, TyreSettings
 
-STATUSES = ("finished", "left_road", "non_finite", "mujoco_warning", "stalled", "interrupted")
+STATUSES = ("finished", "left_road", "non_finite", "mujoco_warning", "stalled", "interrupted",
+            "time_limit")
 
 
 @dataclass
@@ -315,7 +316,7 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
             prog.update(distance)
         else:
             if max_ticks is None:
-                status = "stalled"  # the time limit: no progress to the finish
+                status = "time_limit"  # simulation.time_limit passed before the finish
     wall = clock() - wall0
     mujoco.set_mju_user_warning(None)
     prog.close()

@@ -1,0 +1,79 @@
+"""``emrac-sim compare``: every controller on every scenario under identical conditions,
+one process per run on the machine's cores, one table."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+
+from tracks import InputError
+
+from .commands import print_summary, write_recording
+from .metrics import compute_metrics
+from .output import check_writable
+from .runner import Experiment, run
+from .scenario import CONTROLLERS, known_scenarios, load_scenario
+
+TABLE = (("controller", "controller", "{}"), ("scenario", "scenario", "{}"),
+         ("status", "status", "{}"), ("cross_track_rms_m", "ηxt rms m", "{:.4f}"),
+         ("cross_track_max_m", "ηxt max m", "{:.4f}"),
+         ("steer_rate_rms_rad_s", "δ̇f rms rad/s", "{:.4f}"),
+         ("lateral_accel_max_mps2", "ay max m/s²", "{:.2f}"))
+
+
+def _split(text: str, option: str, allowed: list[str] | tuple[str, ...]) -> list[str]:
+    items = [t.strip() for t in text.split(",") if t.strip()]
+    if not items:
+        raise InputError(option, "expected a comma-separated list")
+    for item in items:
+        if item not in allowed and not item.endswith(".toml"):
+            raise InputError(option, f"unknown {item!r}; known: {', '.join(allowed)}")
+    return items
+
+
+def _one(scenario: str, controller: str, overrides: list[str], keep_trace: bool):
+    sc = load_scenario(scenario, overrides + [f"controller={controller}"])
+    result = run(Experiment.build(sc))
+    metrics = compute_metrics(result)
+    return metrics, (result if keep_trace else None)
+
+
+def cmd_compare(args) -> int:
+    scenarios = _split(args.scenarios, "--scenarios", known_scenarios())
+    controllers = _split(args.controllers, "--controllers", CONTROLLERS)
+    for name in scenarios:  # validate everything before a minute is spent
+        load_scenario(name, args.set)
+    if args.rrd is not None:
+        check_writable(args.rrd, "--rrd")
+    pairs = [(s, c) for s in scenarios for c in controllers]
+    jobs = args.jobs or os.cpu_count() or 1
+    keep = args.rrd is not None or args.live
+    results: dict[tuple[str, str], tuple] = {}
+    show = not args.quiet and sys.stderr.isatty() and not os.environ.get("CI")
+    start = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=min(jobs, len(pairs))) as pool:
+        futures = {pool.submit(_one, s, c, list(args.set), keep): (s, c) for s, c in pairs}
+        for done, future in enumerate(as_completed(futures), start=1):
+            results[futures[future]] = future.result()
+            if show:
+                bar = "#" * int(30 * done / len(pairs))
+                sys.stderr.write(f"\r  [{bar:<30}] {done}/{len(pairs)} runs  "
+                                 f"{time.perf_counter() - start:5.1f} s")
+                sys.stderr.flush()
+    if show:
+        sys.stderr.write("\n")
+    rows = [results[p][0] for p in pairs]
+    if keep:
+        write_recording(args.rrd, [(f"{s}-{c}", results[(s, c)][1]) for s, c in pairs],
+                        live=args.live)
+    if args.json:
+        print(json.dumps({"rows": rows}, indent=2))
+    elif not args.quiet:
+        print_summary(rows, TABLE)
+    statuses = {r["status"] for r in rows}
+    if "interrupted" in statuses:
+        return 130
+    return 0 if statuses == {"finished"} else 1
