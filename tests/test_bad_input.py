@@ -3,6 +3,7 @@ no traceback, and nothing written. Loaders are fuzzed: load or InputError, nothi
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import signal
@@ -263,14 +264,10 @@ def test_fuzz_scenario_loader_structured(tmp_path_factory, entries):
         text += f"[{section}]\n" + "\n".join(lines) + "\n"
     path = tmp_path_factory.mktemp("fz") / "s.toml"
     path.write_text(text)
-    try:
+    with contextlib.suppress(tomllib.TOMLDecodeError):
         tomllib.loads(text)
-    except tomllib.TOMLDecodeError:
-        pass
-    try:
+    with contextlib.suppress(InputError):
         load_scenario(str(path))
-    except InputError:
-        pass
 
 
 @given(st.text(max_size=300))
@@ -278,10 +275,8 @@ def test_fuzz_scenario_loader_structured(tmp_path_factory, entries):
 def test_fuzz_scenario_loader_raw_text(tmp_path_factory, text):
     path = tmp_path_factory.mktemp("fz") / "s.toml"
     path.write_bytes(text.encode("utf-8", "surrogatepass"))
-    try:
+    with contextlib.suppress(InputError):
         load_scenario(str(path))
-    except InputError:
-        pass
 
 
 NUMBER = st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=64),
@@ -295,10 +290,8 @@ ROW = st.tuples(NUMBER, NUMBER, NUMBER, NUMBER).map(lambda r: ",".join(map(str, 
 def test_fuzz_csv_loader(tmp_path_factory, rows, header, junk):
     path = tmp_path_factory.mktemp("fz") / "t.csv"
     path.write_text(header + "\n".join(rows) + ("\n" + junk if junk else ""))
-    try:
+    with contextlib.suppress(InputError):
         tracks.load_tumftm_csv(path)
-    except InputError:
-        pass
 
 
 @given(st.integers(10, 60), st.floats(5, 500), st.floats(0, 3), st.booleans())
