@@ -136,7 +136,7 @@ def track_figures(spec: str) -> dict:
     return {
         "name": track.name,
         "length_m": track.length,
-        "closed": track.closed,
+        "closed": bool(track.closed),
         "x_min": x0, "x_max": x1, "y_min": y0, "y_max": y1,
         "curvature_min": float(kappa.min()),
         "curvature_max": float(kappa.max()),

@@ -85,7 +85,7 @@ def load_tumftm_csv(path: str | Path, *, spacing: float = 0.5, smoothing: float 
         data, numbers = data[:-1], numbers[:-1]
         closed = True if closed is None else closed
     if closed is None:
-        closed = gap < 3.0 * step
+        closed = bool(gap < 3.0 * step)
     pts = data[:, :2]
     if closed:
         pts = np.vstack([pts, pts[:1]])
