@@ -166,16 +166,27 @@ def _log_run(rec: rr.RecordingStream, run: RunView, base: str) -> None:
              ["ηxt"], [BLUE])
 
 
-def blueprint(bases: list[str]) -> rrb.Blueprint:
+def _overview_eye(track: tracks.Centreline) -> rrb.EyeControls3D:
+    """A camera above the whole track, looking down at its middle from the south."""
+    x0, x1, y0, y1 = track.bounds
+    cx, cy, extent = 0.5 * (x0 + x1), 0.5 * (y0 + y1), max(x1 - x0, y1 - y0)
+    return rrb.EyeControls3D(position=[cx, cy - 0.5 * extent, 1.4 * extent],
+                             look_target=[cx, cy, 0.0], eye_up=[0.0, 0.0, 1.0])
+
+
+def blueprint(bases: list[str], track: tracks.Centreline | None = None) -> rrb.Blueprint:
     """The thesis-like layout: the 3D view beside tabs of states vs reference model
     (fig. 5.6), path and curvature (5.7), steering and ‖φN‖ (5.8), cross-track error (5.9),
     and the adaptive gains; several runs get a comparison tab with every case overlaid."""
     b = bases[0]
 
+    legend = rrb.PlotLegend(corner="LeftTop")
+
     def ts(origin: str, name: str, contents: list[str] | None = None) -> rrb.TimeSeriesView:
         if contents is None:
-            return rrb.TimeSeriesView(origin=origin, name=name)
-        return rrb.TimeSeriesView(origin=origin, name=name, contents=contents)
+            return rrb.TimeSeriesView(origin=origin, name=name, plot_legend=legend)
+        return rrb.TimeSeriesView(origin=origin, name=name, contents=contents,
+                                  plot_legend=legend)
 
     states = rrb.Grid(*[ts(f"/{b}emrac/states/{k}", label) for k, label in STATES],
                       name="States vs reference model")
@@ -197,10 +208,16 @@ def blueprint(bases: list[str]) -> rrb.Blueprint:
                [f"/{p}tracking/cross_track_error" for p in bases]),
             ts("/cases", "Steering δf, all cases", [f"/{p}steering" for p in bases]),
             name="Compare cases"))
-    view3d = rrb.Spatial3DView(origin=f"/{b}world" if len(bases) == 1 else "/",
-                               name="Track and car")
-    return rrb.Blueprint(rrb.Horizontal(view3d, rrb.Tabs(*tabs), column_shares=[2, 3]),
-                         rrb.TimePanel(state="collapsed"), collapse_panels=False)
+    world = f"/{b}world" if len(bases) == 1 else "/"
+    overview = rrb.Spatial3DView(origin=world, name="Track",
+                                 eye_controls=_overview_eye(track) if track else None)
+    chase = rrb.Spatial3DView(origin=world, name="Car (follows the car)",
+                              eye_controls=rrb.EyeControls3D(
+                                  tracking_entity=f"/{b}world/car", position=[-25, -15, 14],
+                                  look_target=[0.0, 0.0, 0.0], eye_up=[0.0, 0.0, 1.0]))
+    return rrb.Blueprint(
+        rrb.Horizontal(rrb.Vertical(overview, chase), rrb.Tabs(*tabs), column_shares=[2, 3]),
+        rrb.TimePanel(timeline="sim_time", state="collapsed"), collapse_panels=True)
 
 
 def record_runs(runs: list[RunView], path: Path | None = None, live: bool = False,
@@ -209,7 +226,7 @@ def record_runs(runs: list[RunView], path: Path | None = None, live: bool = Fals
     caller passes a temporary path and renames it) and/or streamed to a running viewer."""
     bases = [""] if len(runs) == 1 else [f"cases/{r.name}/" for r in runs]
     rec = rr.RecordingStream(application_id, recording_id=f"{runs[0].name}-{len(runs)}")
-    bp = blueprint(bases)
+    bp = blueprint(bases, runs[0].track)
     if path is not None:
         rec.save(str(path), default_blueprint=bp)
     if live:
