@@ -40,12 +40,24 @@ def write_recording(path: Path | None, results: list[tuple[str, RunResult]],
     atomic_write(path, lambda tmp: record_runs(views, tmp, live=live))
 
 
+def check_live(args) -> None:
+    """``--live`` needs a running viewer: refuse before the run rather than wait after it."""
+    if getattr(args, "live", False):
+        from viz import viewer_listening
+        from viz.recorder import VIEWER_HOST, VIEWER_PORT
+
+        if not viewer_listening():
+            raise InputError("--live", f"no Rerun viewer is listening on {VIEWER_HOST}:"
+                             f"{VIEWER_PORT}; start one with `rerun`, or use --rrd")
+
+
 def _progress_wanted(args) -> bool:
     return not args.quiet and sys.stderr.isatty() and not os.environ.get("CI")
 
 
 def cmd_run(args) -> int:
     sc = load_scenario(args.scenario, args.set)
+    check_live(args)
     no_flags = args.rrd is None and args.metrics is None and not args.no_record
     rrd, metrics_path = args.rrd, args.metrics
     out_dir = None
@@ -111,6 +123,7 @@ def steer_max_difference(nominal: RunResult, others: list[RunResult]) -> float:
 
 def cmd_robustness(args) -> int:
     scenarios = [load_scenario(name, args.set) for name in ROBUSTNESS_CASES]
+    check_live(args)
     if args.rrd is not None:
         if args.split:
             for name in ROBUSTNESS_CASES:

@@ -11,7 +11,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 
 from tracks import InputError
 
-from .commands import print_summary, write_recording
+from .commands import check_live, print_summary, write_recording
 from .metrics import compute_metrics
 from .output import check_writable
 from .runner import Experiment, run
@@ -48,6 +48,7 @@ def cmd_compare(args) -> int:
         load_scenario(name, args.set)
     if args.rrd is not None:
         check_writable(args.rrd, "--rrd")
+    check_live(args)
     pairs = [(s, c) for s in scenarios for c in controllers]
     jobs = args.jobs or os.cpu_count() or 1
     keep = args.rrd is not None or args.live

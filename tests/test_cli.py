@@ -23,11 +23,11 @@ def test_track_gaydon_json(capsys):
                       "speed_max_mps", "duration_s", "lateral_accel_max_mps2"}
     assert t["name"] == "gaydon" and t["closed"] is False
     assert t["length_m"] == pytest.approx(3890, abs=10)
-    assert -1405 <= t["x_min"] and t["x_max"] <= 405
-    assert -500 <= t["y_min"] and t["y_max"] <= 1515
+    assert t["x_min"] >= -1405 and t["x_max"] <= 405
+    assert t["y_min"] >= -500 and t["y_max"] <= 1515
     assert t["curvature_min"] == pytest.approx(-0.015, abs=5e-4)
     assert t["curvature_max"] == pytest.approx(0.010, abs=5e-4)
-    assert 10 - 1e-9 <= t["speed_min_mps"] and t["speed_max_mps"] <= 20 + 1e-9
+    assert t["speed_min_mps"] >= 10 - 1e-9 and t["speed_max_mps"] <= 20 + 1e-9
     assert 230 <= t["duration_s"] <= 255
     assert t["lateral_accel_max_mps2"] <= 1.5 * 1.01
 

@@ -2,6 +2,6 @@
 and a default blueprint laid out like the thesis figures. Reads traces; never steps a
 simulation."""
 
-from .recorder import RunView, record_runs
+from .recorder import RunView, record_runs, viewer_listening
 
-__all__ = ["RunView", "record_runs"]
+__all__ = ["RunView", "record_runs", "viewer_listening"]

@@ -220,6 +220,21 @@ def blueprint(bases: list[str], track: tracks.Centreline | None = None) -> rrb.B
         rrb.TimePanel(timeline="sim_time", state="collapsed"), collapse_panels=True)
 
 
+VIEWER_HOST, VIEWER_PORT = "127.0.0.1", 9876  # the viewer's default gRPC address
+
+
+def viewer_listening(timeout: float = 0.5) -> bool:
+    """Whether a Rerun viewer accepts connections on the default local address (a stream
+    to a missing viewer would otherwise wait for it)."""
+    import socket
+
+    try:
+        with socket.create_connection((VIEWER_HOST, VIEWER_PORT), timeout=timeout):
+            return True
+    except OSError:
+        return False
+
+
 def record_runs(runs: list[RunView], path: Path | None = None, live: bool = False,
                 application_id: str = "emrac_testbed") -> None:
     """Write ``runs`` into one recording: to ``path`` (.rrd, complete or absent: the
@@ -242,5 +257,5 @@ def record_runs(runs: list[RunView], path: Path | None = None, live: bool = Fals
         if len(runs) > 1:
             rec.log(f"{base}world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         _log_run(rec, run, base)
-    rec.flush()
+    rec.flush(timeout_sec=60.0 if live else 1e38)
     rec.disconnect()
