@@ -257,12 +257,8 @@ class Emrac:
     def bounds_at(self, vx: float) -> tuple[np.ndarray, float]:
         """The element-wise bounds on ΔK and ΔKR at speed ``vx``: the grid's b|K0|, b|KR0|
         interpolated (the same bounds the adaptation clamps to)."""
-        speeds = self.schedule.speeds
-        v = min(max(vx, speeds[0]), speeds[-1])
-        sl = self._sl
-        cols = range(sl["bound"].start, sl["bound"].stop)
-        upper = np.array([np.interp(v, speeds, self._table[:, c]) for c in cols])
-        return upper, float(np.interp(v, speeds, self._table[:, sl["kr_bound"]]))
+        upper, kr_bound = self.bounds_along(np.array([vx]))
+        return upper[0], float(kr_bound[0])
 
     def bounds_along(self, vx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``bounds_at`` for an array of speeds (for checking a trace)."""

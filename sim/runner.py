@@ -50,12 +50,11 @@ class Experiment:
               controller: str | None = None) -> Experiment:
         params = vehicle_params(sc)
         spec = track_override or sc.track_spec()
-        try:
+        if spec == "gaydon":
+            track = tracks.gaydon()
+        else:
             track = tracks.load_track(spec, max_curvature=params.max_curvature,
-                                      smoothing=sc["track.smoothing"], verge=sc["track.verge"]
-                                      ) if spec != "gaydon" else tracks.gaydon()
-        except InputError:
-            raise
+                                      smoothing=sc["track.smoothing"], verge=sc["track.verge"])
         laps = sc["laps"]
         if laps > 1 and not track.closed:
             raise InputError(sc.source, f"laps = {laps} on the open track {track.name!r} "
