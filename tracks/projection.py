@@ -110,17 +110,15 @@ class TrackProjector:
         if moved and (t < 0.0 or t > 1.0) and (self._closed or 0 < i < self._n - 2):
             t = min(max(t, 0.0), 1.0)  # in the wedge outside a vertex: the vertex itself
         # Refine t so that the point lies on the normal of the smooth curve, whose heading
-        # turns linearly along the chord (two Newton steps from the chord's foot).
+        # turns linearly along the chord (one Newton step from the chord's foot: the error
+        # left is of order (Δψ·d/h)² of the chord parameter).
         psi_i = self._heading[i]
         turn = wrap_angle(self._heading[j] - psi_i)
         rx, ry = x - ax, y - ay
-        for _ in range(2):
-            psi = psi_i + turn * t
-            cx, cy = math.cos(psi), math.sin(psi)
-            ex, ey = rx - t * dx, ry - t * dy
-            f = ex * cx + ey * cy
-            df = -(dx * cx + dy * cy) + turn * (ey * cx - ex * cy)
-            t -= f / df
+        psi = psi_i + turn * t
+        cx, cy = math.cos(psi), math.sin(psi)
+        ex, ey = rx - t * dx, ry - t * dy
+        t -= (ex * cx + ey * cy) / (-(dx * cx + dy * cy) + turn * (ey * cx - ex * cy))
         tc = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
         psi_path = psi_i + turn * t
         ex, ey = rx - t * dx, ry - t * dy
