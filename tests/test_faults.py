@@ -8,6 +8,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from sim.cli import main
 from sim.commands import write_recording
 from sim.metrics import compute_metrics
@@ -99,9 +101,7 @@ def test_an_existing_output_is_replaced_only_when_complete(tmp_path, monkeypatch
         raise RuntimeError("the run crashed")
 
     monkeypatch.setattr(sim.commands, "run", fail)
-    try:
+    with pytest.raises(RuntimeError):
         main(["run", "--metrics", str(metrics), "--no-record", "--quiet"])
-    except RuntimeError:
-        pass
     assert json.loads(metrics.read_text()) == {"old": True}
     assert [p.name for p in tmp_path.iterdir()] == ["m.json"]
