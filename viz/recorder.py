@@ -102,7 +102,11 @@ def _log_track(rec: rr.RecordingStream, base: str, track: tracks.Centreline) -> 
             rr.LineStrips3D([start], colors=[(255, 255, 255)], radii=0.2), static=True)
 
 
-def _log_run(rec: rr.RecordingStream, run: RunView, base: str) -> None:
+def _log_run(rec: rr.RecordingStream, run: RunView, base: str,
+             case_colour: tuple[int, int, int] | None = None) -> None:
+    """One run's entities under ``base``. With ``case_colour`` (several runs in one
+    recording) the series that the comparison tab overlays carry the run's name and
+    colour, so the cases can be told apart."""
     c = run.columns
     n = len(c["time"])
     ticks = np.arange(n, dtype=np.int64)
@@ -155,15 +159,18 @@ def _log_run(rec: rr.RecordingStream, run: RunView, base: str) -> None:
         w.series(f"{base}emrac/gains/switching", ticks, t, c["ctrl_KN"], ["KN"], [PURPLE])
         w.series(f"{base}emrac/switching", ticks, t, np.abs(c["ctrl_phi"]), ["‖φN‖"],
                  [PURPLE])
+    tag = f" ({run.name})" if case_colour else ""
+    faded = tuple(int(0.55 * v + 0.45 * 255) for v in case_colour) if case_colour else None
     w.series(f"{base}steering", ticks, t, np.stack([c["steer_cmd"], c["steer_applied"]], 1),
-             ["δf commanded", "δf applied"], [ORANGE, BLUE])
+             [f"δf commanded{tag}", f"δf applied{tag}"],
+             [faded, case_colour] if case_colour else [ORANGE, BLUE])
     w.series(f"{base}curvature", ticks, t,
              np.stack([c["kappa_des"], c["kappa_ref"], c["kappa_driven"]], 1),
              ["κdes", "κref", "κ driven (rz/vx)"], [GREY, RED, BLUE])
     w.series(f"{base}speed", ticks, t, np.stack([c["speed_des"], c["vx"]], 1),
              ["desired speed", "speed vx"], [GREY, BLUE])
     w.series(f"{base}tracking/cross_track_error", ticks, t, c["cross_track_error"],
-             ["ηxt"], [BLUE])
+             [f"ηxt{tag}"], [case_colour or BLUE])
 
 
 def _overview_eye(track: tracks.Centreline) -> rrb.EyeControls3D:
@@ -256,6 +263,7 @@ def record_runs(runs: list[RunView], path: Path | None = None, live: bool = Fals
             logged_tracks[key] = track_base
         if len(runs) > 1:
             rec.log(f"{base}world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        _log_run(rec, run, base)
+        colour = CASE_COLOURS[runs.index(run) % len(CASE_COLOURS)] if len(runs) > 1 else None
+        _log_run(rec, run, base, colour)
     rec.flush(timeout_sec=60.0 if live else 1e38)
     rec.disconnect()
