@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import warnings
 from pathlib import Path
@@ -197,8 +196,3 @@ def exit_code(status: str) -> int:
     if status == "interrupted":
         return EXIT_INTERRUPTED
     return EXIT_EARLY
-
-
-def fmt(value: float, digits: int = 3) -> str:
-    return "—" if value is None or (isinstance(value, float) and math.isnan(value)) \
-        else f"{value:.{digits}f}"

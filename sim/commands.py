@@ -11,7 +11,7 @@ import numpy as np
 
 from tracks import InputError
 
-from .cli import EXIT_INPUT, ROBUSTNESS_CASES, exit_code
+from .cli import ROBUSTNESS_CASES, exit_code
 from .metrics import compute_metrics
 from .output import atomic_write, check_writable, write_json
 from .runner import Experiment, RunResult, run
@@ -156,5 +156,3 @@ def cmd_robustness(args) -> int:
         return exit_code("interrupted")
     return max(exit_code(s) for s in statuses)
 
-
-__all__ = ["EXIT_INPUT", "InputError", "cmd_robustness", "cmd_run"]
