@@ -36,14 +36,17 @@ def test_gaydon_meets_the_tracking_targets():
     assert m["speed_error_rms_mps"] < 0.2
 
 
-def test_the_car_slips_like_a_real_car_in_the_run():
-    """Side-slip at the CG changes sign between low and high speed corners (tyre slip):
-    a no-slip car would keep β = lr/R > 0 in every right-hand corner."""
-    result, _ = drive("gaydon")
+@pytest.mark.parametrize("mode,low,high", [("scheduled", 0.25, 0.6), ("contact", 0.8, 1.0)])
+def test_the_car_slips_like_a_real_car_in_the_run(mode, low, high):
+    """Side-slip in corner 1 against the no-slip value lr·κ: a real car (and the scheduled
+    tyres) carries about 0.4 of it at 15.8 m/s (β = lr/R − m lf vx²/(L Cr R)); MuJoCo's
+    plain contacts stay near the kinematic value."""
+    result, _ = drive("gaydon", f'tyres.mode="{mode}"', "simulation.time_limit=60")
     tr = result.trace
-    corner = np.abs(tr["kappa_des"]) > 0.009
-    beta = tr["vy"][corner] / tr["vx"][corner]
-    assert np.abs(beta).max() > 1e-3
+    arc = np.abs(tr["kappa_des"] + 0.006) < 1e-9
+    assert arc.sum() > 2000
+    ratio = np.mean(tr["vy"][arc] / tr["vx"][arc]) / np.mean(1.6 * tr["kappa_des"][arc])
+    assert low < ratio < high
 
 
 def test_same_scenario_twice_gives_the_same_trace():
