@@ -110,6 +110,10 @@ class Emrac:
         self._sl = {"K0": sch.sl_K0, "KR0": sch.sl_KR0, "Ce": sch.sl_Ce, "Phi": sch.sl_Phi,
                     "Gamma": sch.sl_Gamma, "bound": slice(width, width + n),
                     "kr_bound": width + n}
+        # Plain ints for the tick: K0 | KR0 | Ce | Φ (row-major) | Γ | bounds | KR bound.
+        self._i_kr0, self._i_ce = sch.sl_KR0, sch.sl_Ce.start
+        self._i_phi, self._i_gamma = sch.sl_Phi.start, sch.sl_Gamma.start
+        self._i_bound, self._i_kr_bound = width, width + n
         T = self.period
         self._leak = 1.0 - T * g.leakage
         self._rate = T * g.alpha
@@ -154,8 +158,7 @@ class Emrac:
         np.multiply(self._slopes[i], w, out=row_np)
         row_np += self._table[i]
         row = row_np.tolist()
-        sl = self._sl
-        K0, Ce = row[sl["K0"]], row[sl["Ce"]]
+        K0, Ce = row[:n], row[self._i_ce:self._i_ce + n]
         # 1. The controller's own path states over the last period (forward Euler).
         x = self._x
         if self._started:
@@ -184,20 +187,20 @@ class Emrac:
         dk = self._dk
         if self.adapt and vx >= g.freeze_speed and not self.saturated:
             leak, c = self._leak, self._rate * ye
-            bounds = row[sl["bound"]]
+            i_b = self._i_bound
             for k in range(n):
                 v = dk[k] * leak + c * x[k]
-                b = bounds[k]
+                b = row[i_b + k]
                 dk[k] = b if v > b else (-b if v < -b else v)
             dkr = self.delta_reference_gain * leak + c * kappa
-            b = row[sl["kr_bound"]]
+            b = row[self._i_kr_bound]
             self.delta_reference_gain = b if dkr > b else (-b if dkr < -b else dkr)
             kn = self.switching_gain * self._switch_leak + self._switch_rate * abs(ye)
             kn_max = g.switching_gain_max
             self.switching_gain = 0.0 if kn < 0.0 else (kn_max if kn > kn_max else kn)
         by = self._beta * ye
         K = [k0 + d + by * xk for k0, d, xk in zip(K0, dk, x, strict=True)]
-        KR = row[sl["KR0"]] + self.delta_reference_gain + by * kappa
+        KR = row[self._i_kr0] + self.delta_reference_gain + by * kappa
         phi = self.switching_gain * ye / (abs(ye) + g.switching_width)
         # 4. Output with amplitude and rate saturation.
         u = sum(map(mul, K, x)) + KR * kappa + phi
@@ -210,9 +213,9 @@ class Emrac:
         self.saturated = u < lo or u > hi
         u = lo if u < lo else (hi if u > hi else u)
         # 5. Reference model, exact over the next period: xm ← Φ xm + Γ κref.
-        phi_d, gamma = row[sl["Phi"]], row[sl["Gamma"]]
-        self._xm = [sum(map(mul, phi_d[r * n:(r + 1) * n], xm)) + gamma[r] * kappa
-                    for r in range(n)]
+        i_phi, i_gamma = self._i_phi, self._i_gamma
+        self._xm = [sum(map(mul, row[i_phi + r * n:i_phi + (r + 1) * n], xm))
+                    + row[i_gamma + r] * kappa for r in range(n)]
         self._xe, self._K = xe, K
         self.ye, self.reference_gain, self.switching, self.u = ye, KR, phi, u
         self.reference_curvature = kappa

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -11,8 +12,7 @@ import numpy as np
 from .scene import FRONT, WHEELS
 
 
-@dataclass(slots=True)
-class VehicleState:
+class VehicleState(NamedTuple):
     """The car's state in ISO 8855 terms, read from qpos/qvel (never from derived fields,
     which are one physics step stale after ``mj_step``).
 
@@ -66,6 +66,9 @@ class Car:
         self._spin_v = [int(model.joint(f"spin_{w}").dofadr[0]) for w in WHEELS]
         self._steer_act = [int(model.actuator(f"steer_{w}").id) for w in FRONT]
         self._wheel_act = [int(model.actuator(f"wheel_{w}").id) for w in WHEELS]
+        # Views into MjData, made once: each attribute access would build a new array.
+        self._qpos_view, self._qvel_view = data.qpos, data.qvel
+        self._qacc_view, self._ctrl = data.qacc, data.ctrl
         self.geometry = self._measure_geometry()
 
     def _measure_geometry(self) -> CarGeometry:
@@ -101,9 +104,9 @@ class Car:
 
     # -- state ---------------------------------------------------------------------------
     def state(self) -> VehicleState:
-        d = self.data
         # Plain floats: numpy scalar arithmetic is several times slower per operation.
-        q, v, a = d.qpos.tolist(), d.qvel.tolist(), d.qacc.tolist()
+        q, v = self._qpos_view.tolist(), self._qvel_view.tolist()
+        a = self._qacc_view.tolist()
         i, j = self._qpos, self._qvel
         qw, qx, qy, qz = q[i + 3], q[i + 4], q[i + 5], q[i + 6]
         # Body axes in world coordinates (columns of the rotation matrix).
@@ -118,17 +121,17 @@ class Car:
         ax, ay, az = a[j], a[j + 1], a[j + 2]
         steer = 0.5 * (q[self._steer_q[0]] + q[self._steer_q[1]])
         s = self._spin_v
-        return VehicleState(
-            x=q[i], y=q[i + 1], z=q[i + 2],
-            yaw=math.atan2(r10, r00),
-            roll=math.atan2(r21, r22),
-            pitch=-math.asin(max(-1.0, min(1.0, r20))),
-            vx=r00 * wx + r10 * wy + r20 * wz,
-            vy=r01 * wx + r11 * wy + r21 * wz,
-            yaw_rate=v[j + 5],
-            steering=steer,
-            lateral_accel=r01 * ax + r11 * ay + r21 * az,
-            wheel_speeds=(v[s[0]], v[s[1]], v[s[2]], v[s[3]]),
+        return VehicleState(  # positional, in field order: x, y, z, yaw, roll, pitch, ...
+            q[i], q[i + 1], q[i + 2],
+            math.atan2(r10, r00),
+            math.atan2(r21, r22),
+            -math.asin(-1.0 if r20 < -1.0 else (1.0 if r20 > 1.0 else r20)),
+            r00 * wx + r10 * wy + r20 * wz,
+            r01 * wx + r11 * wy + r21 * wz,
+            v[j + 5],
+            steer,
+            r01 * ax + r11 * ay + r21 * az,
+            (v[s[0]], v[s[1]], v[s[2]], v[s[3]]),
         )
 
     # -- commands ------------------------------------------------------------------------
@@ -143,14 +146,14 @@ class Car:
 
     def set_steering(self, steering: float) -> None:
         left, right = self.ackermann(steering)
-        ctrl = self.data.ctrl
+        ctrl = self._ctrl
         ctrl[self._steer_act[0]] = left
         ctrl[self._steer_act[1]] = right
 
     def set_torque(self, torque: float, brake_front_share: float = 0.6) -> None:
         """Drive (> 0, rear wheels) or brake (< 0, all wheels, ``brake_front_share`` at the
         front) with a total wheel torque (N·m)."""
-        ctrl = self.data.ctrl
+        ctrl = self._ctrl
         fl, fr, rl, rr = self._wheel_act
         if torque >= 0:
             ctrl[fl] = ctrl[fr] = 0.0

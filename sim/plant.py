@@ -33,6 +33,8 @@ class Plant:
         self.car = Car(self.model, self.data)
         self.tyres = TyreModel(self.model, self.data, settings.tyres)
         self._chassis = self.model.body("chassis").id
+        self._drag_force = self.data.xfrc_applied[self._chassis]  # views into MjData
+        self._qvel = self.data.qvel
         self.timestep = settings.scene.timestep
         if settings.tyres.mode == "scheduled":
             from .identify import calibrate_tyres  # needs the plant: import here
@@ -60,15 +62,15 @@ class Plant:
         mujoco.mj_step(self.model, self.data, nstep=nstep)
 
     def _forward_speed(self) -> float:
-        q, v = self.data.qpos, self.data.qvel
+        q, v = self.data.qpos, self._qvel
         qw, qz = q[3], q[6]
         yaw = math.atan2(2 * qw * qz, 1 - 2 * qz * qz)
         return v[0] * math.cos(yaw) + v[1] * math.sin(yaw)
 
     def _apply_drag(self) -> None:
-        v = self.data.qvel
+        v = self._qvel
         vx, vy = v[0], v[1]
         speed = math.hypot(vx, vy)
         k = 0.5 * 1.2 * self.settings.drag_area * speed
-        force = self.data.xfrc_applied[self._chassis]
+        force = self._drag_force
         force[0], force[1] = -k * vx, -k * vy

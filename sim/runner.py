@@ -218,77 +218,80 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
     k = 0
     row = trace.scalars
     distance = 0.0
+    # Bound methods and locals: the loop runs 100 times a simulated second, and attribute
+    # lookups are a measurable share of its own cost.
+    read_state, project, offset_along = plant.state, projector.project, \
+        projector.lateral_offset_along
+    lookahead, reference_curvature = planner.distance_ahead_of_cg, planner.curvature
+    controller_step, speed_step, advance = controller.step, speed_ctrl.step, plant.advance
+    isfinite, cos, sin = math.isfinite, math.cos, math.sin
+    friction_at = exp.friction.at
+    show_progress = prog.enabled
     with _Interrupt() as interrupt:
         while k < ticks:
-            st = plant.state()
-            vx = st.vx
-            if not (math.isfinite(st.x) and math.isfinite(st.y) and math.isfinite(vx)
-                    and math.isfinite(st.yaw_rate)):
+            (px, py, pz, yaw, roll, pitch, vx, vy, yaw_rate, steering, lateral_accel,
+             _) = read_state()
+            if not (isfinite(px) and isfinite(py) and isfinite(vx) and isfinite(yaw_rate)):
                 status = "non_finite"
                 break
             if timing:
                 t0 = clock()
-            proj = projector.project(st.x, st.y, st.yaw, hint)
-            hint = proj.index
-            s = proj.s
+            s, offset, dpsi, hint = project(px, py, yaw, hint)
             if closed and s < s_prev - 0.5 * length:
                 laps_done += 1
             elif closed and s > s_prev + 0.5 * length:
                 laps_done -= 1
             s_prev = s
             distance = laps_done * length + s
-            cos_yaw, sin_yaw = math.cos(st.yaw), math.sin(st.yaw)
+            cos_yaw, sin_yaw = cos(yaw), sin(yaw)
             # ηxt along the car's lateral axis: −d / cos Δψ on the path's local tangent
             # (within 0.2 mm of the exact line intersection on Brands Hatch, and cheaper).
-            dpsi = proj.heading_error
-            if -0.3 < dpsi < 0.3 and -2.0 < proj.lateral_offset < 2.0:
-                cross_track = -proj.lateral_offset / math.cos(dpsi)
+            if -0.3 < dpsi < 0.3 and -2.0 < offset < 2.0:
+                cross_track = -offset / cos(dpsi)
             else:
-                cross_track, _ = projector.lateral_offset_along(st.x, st.y, st.yaw, hint)
-            xi = planner.distance_ahead_of_cg(vx)
-            eta_la, hint_la = projector.lateral_offset_along(
-                st.x + xi * cos_yaw, st.y + xi * sin_yaw, st.yaw, hint_la)
+                cross_track, _ = offset_along(px, py, yaw, hint)
+            xi = lookahead(vx)
+            eta_la, hint_la = offset_along(px + xi * cos_yaw, py + xi * sin_yaw, yaw, hint_la)
             if needs_front:
-                meas.front_axle_offset, _ = projector.lateral_offset_along(
-                    st.x + lf * cos_yaw, st.y + lf * sin_yaw, st.yaw, hint)
+                meas.front_axle_offset, _ = offset_along(px + lf * cos_yaw, py + lf * sin_yaw,
+                                                         yaw, hint)
             if timing:
                 t1 = clock()
                 t_proj += t1 - t0
-            kappa_ref = planner.curvature(eta_la, vx)
+            kappa_ref = reference_curvature(eta_la, vx)
             if timing:
                 t2 = clock()
                 t_plan += t2 - t1
-            meas.vx, meas.vy, meas.yaw_rate, meas.steering = vx, st.vy, st.yaw_rate, st.steering
-            meas.reference_curvature = kappa_ref
-            meas.lookahead_offset = eta_la
-            meas.lookahead_distance = lr + xi
-            meas.heading_error = proj.heading_error
             kappa_des = sample(kappa_list, s)
+            meas.vx, meas.vy, meas.yaw_rate, meas.steering = vx, vy, yaw_rate, steering
+            meas.reference_curvature, meas.lookahead_offset = kappa_ref, eta_la
+            meas.lookahead_distance, meas.heading_error = lr + xi, dpsi
             meas.path_curvature = kappa_des
-            steer_cmd = controller.step(meas)
+            steer_cmd = controller_step(meas)
             if timing:
                 t3 = clock()
                 t_ctrl += t3 - t2
             v_des = sample(v_prof, s)
-            v_ahead = sample(v_prof, s + max(vx, 1.0) * preview)
-            torque = speed_ctrl.step(vx, v_des, v_ahead, period)
+            v_ahead = sample(v_prof, s + (vx if vx > 1.0 else 1.0) * preview)
+            torque = speed_step(vx, v_des, v_ahead, period)
             if uniform_mu:
                 mu = (mu0, mu0, mu0, mu0)
             else:
-                fm, d = exp.friction.at, proj.lateral_offset
-                mu = (fm(s + lf, d + half_track), fm(s + lf, d - half_track),
-                      fm(s - lr, d + half_track), fm(s - lr, d - half_track))
-            row[k] = (k * period, distance, st.x, st.y, st.z, st.yaw, st.roll, st.pitch, vx,
-                      st.vy, st.yaw_rate, kappa_des, kappa_ref,
-                      st.yaw_rate / vx if vx > 0.5 else 0.0, steer_cmd, st.steering,
-                      cross_track, proj.lateral_offset, proj.heading_error, eta_la, v_des,
-                      st.lateral_accel, torque, mu[0], mu[1], mu[2], mu[3])
+                mu = (friction_at(s + lf, offset + half_track),
+                      friction_at(s + lf, offset - half_track),
+                      friction_at(s - lr, offset + half_track),
+                      friction_at(s - lr, offset - half_track))
+            row[k] = (k * period, distance, px, py, pz, yaw, roll, pitch, vx, vy, yaw_rate,
+                      kappa_des, kappa_ref, yaw_rate / vx if vx > 0.5 else 0.0, steer_cmd,
+                      steering, cross_track, offset, dpsi, eta_la, v_des, lateral_accel,
+                      torque, mu[0], mu[1], mu[2], mu[3])
             ctrl_rows[k] = controller.record_row
             k += 1
             # End conditions, judged on this tick's state.
-            d = proj.lateral_offset
-            i = min(int(s / ds), n_samples - 1)
-            if d > wl[i] + verge or -d > wr[i] + verge:
+            i = int(s / ds)
+            if i > n_samples - 1:
+                i = n_samples - 1
+            if offset > wl[i] + verge or -offset > wr[i] + verge:
                 status = "left_road"
                 break
             if distance >= total_distance:
@@ -305,14 +308,15 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
                 break
             if timing:
                 t4 = clock()
-                plant.advance(steer_cmd, torque, mu, nstep, vx)
+                advance(steer_cmd, torque, mu, nstep, vx)
                 t_phys += clock() - t4
             else:
-                plant.advance(steer_cmd, torque, mu, nstep, vx)
+                advance(steer_cmd, torque, mu, nstep, vx)
             if warnings:
                 status = "mujoco_warning"
                 break
-            prog.update(distance)
+            if show_progress:
+                prog.update(distance)
         else:
             if max_ticks is None:
                 status = "time_limit"  # simulation.time_limit passed before the finish

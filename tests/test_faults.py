@@ -64,9 +64,7 @@ def test_a_non_finite_state_ends_the_run(monkeypatch):
     def poisoned():
         calls["k"] += 1
         st = state()
-        if calls["k"] > 200:
-            st.yaw_rate = math.inf
-        return st
+        return st._replace(yaw_rate=math.inf) if calls["k"] > 200 else st
 
     monkeypatch.setattr(exp.plant, "state", poisoned)
     result = run(exp)

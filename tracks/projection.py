@@ -10,7 +10,7 @@ reproduces the smooth curve to well under a millimetre.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -19,8 +19,7 @@ from .centreline import Centreline, wrap_angle
 _MAX_WALK = 400
 
 
-@dataclass(frozen=True)
-class Projection:
+class Projection(NamedTuple):
     """The foot of a point on the centreline.
 
     ``s`` arc length (m, unwrapped for a closed loop within one lap: [0, length));
@@ -143,17 +142,14 @@ class TrackProjector:
         X, Y = self._x, self._y
         i = self._clamp(hint)
 
-        def along(k: int) -> float:
-            return (X[k] - x) * ex + (Y[k] - y) * ey
-
-        g_i = along(i)
+        g_i = (X[i] - x) * ex + (Y[i] - y) * ey  # how far ahead along the car's axis
         for _ in range(_MAX_WALK):
             if g_i > 0.0 and self._can_step_back(i):
                 i = self._clamp(i - 1)
-                g_i = along(i)
+                g_i = (X[i] - x) * ex + (Y[i] - y) * ey
                 continue
             j = self._next(i)
-            g_j = along(j)
+            g_j = (X[j] - x) * ex + (Y[j] - y) * ey
             if g_j <= 0.0 and self._can_step_forward(i):
                 i, g_i = self._clamp(i + 1), g_j
                 continue
