@@ -61,6 +61,25 @@ def _record_layout(n: int) -> dict[str, tuple[int, ...]]:
             "phi": (), "u": (), "delta_K": (n,), "delta_KR": ()}
 
 
+def _propagate(row: list, i_phi: int, i_gamma: int, xm: list, kappa: float, n: int
+               ) -> list:
+    """xm ← Φ xm + Γ κref, with Φ (row-major) and Γ read from the packed design row.
+
+    Written out for the five-state model: a 5×5 product in plain floats costs about a
+    microsecond, a fifth of numpy's per-call overhead or of a generic loop over slices."""
+    if n == 5:
+        m0, m1, m2, m3, m4 = xm
+        p = row[i_phi:i_phi + 25]
+        g = row[i_gamma:i_gamma + 5]
+        return [p[0] * m0 + p[1] * m1 + p[2] * m2 + p[3] * m3 + p[4] * m4 + g[0] * kappa,
+                p[5] * m0 + p[6] * m1 + p[7] * m2 + p[8] * m3 + p[9] * m4 + g[1] * kappa,
+                p[10] * m0 + p[11] * m1 + p[12] * m2 + p[13] * m3 + p[14] * m4 + g[2] * kappa,
+                p[15] * m0 + p[16] * m1 + p[17] * m2 + p[18] * m3 + p[19] * m4 + g[3] * kappa,
+                p[20] * m0 + p[21] * m1 + p[22] * m2 + p[23] * m3 + p[24] * m4 + g[4] * kappa]
+    return [sum(map(mul, row[i_phi + r * n:i_phi + (r + 1) * n], xm)) + row[i_gamma + r] * kappa
+            for r in range(n)]
+
+
 class Emrac:
     """EMRAC steering controller behind the shared ``Controller`` interface.
 
@@ -213,9 +232,7 @@ class Emrac:
         self.saturated = u < lo or u > hi
         u = lo if u < lo else (hi if u > hi else u)
         # 5. Reference model, exact over the next period: xm ← Φ xm + Γ κref.
-        i_phi, i_gamma = self._i_phi, self._i_gamma
-        self._xm = [sum(map(mul, row[i_phi + r * n:i_phi + (r + 1) * n], xm))
-                    + row[i_gamma + r] * kappa for r in range(n)]
+        self._xm = _propagate(row, self._i_phi, self._i_gamma, xm, kappa, n)
         self._xe, self._K = xe, K
         self.ye, self.reference_gain, self.switching, self.u = ye, KR, phi, u
         self.reference_curvature = kappa

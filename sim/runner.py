@@ -8,6 +8,7 @@ the configured laps of a closed one, or early with a status that says why.
 
 from __future__ import annotations
 
+import gc
 import math
 import signal
 import sys
@@ -163,8 +164,11 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
     ticks = int(math.ceil(limit / period)) + 1
     if max_ticks is not None:
         ticks = min(ticks, max_ticks)
-    trace = Trace.allocate(ticks, controller.record_shapes())
-    ctrl_rows = trace.controller_rows
+    # Rows are appended as plain tuples and lists (tens of ns a tick) and become arrays at
+    # the end: assigning a numpy row costs about a microsecond each.
+    rows: list[tuple] = []
+    ctrl_rows: list[list[float]] = []
+    append_row, append_ctrl = rows.append, ctrl_rows.append
     needs_front = controller.needs_front_axle
 
     # Fast scalar lookups on the uniform grids.
@@ -216,7 +220,6 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
     prog = _Progress(total_distance, progress)
     wall0 = clock()
     k = 0
-    row = trace.scalars
     distance = 0.0
     # Bound methods and locals: the loop runs 100 times a simulated second, and attribute
     # lookups are a measurable share of its own cost.
@@ -227,104 +230,111 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
     isfinite, cos, sin = math.isfinite, math.cos, math.sin
     friction_at = exp.friction.at
     show_progress = prog.enabled
-    with _Interrupt() as interrupt:
-        while k < ticks:
-            (px, py, pz, yaw, roll, pitch, vx, vy, yaw_rate, steering, lateral_accel,
-             _) = read_state()
-            if not (isfinite(px) and isfinite(py) and isfinite(vx) and isfinite(yaw_rate)):
-                status = "non_finite"
-                break
-            if timing:
-                t0 = clock()
-            s, offset, dpsi, hint = project(px, py, yaw, hint)
-            if closed and s < s_prev - 0.5 * length:
-                laps_done += 1
-            elif closed and s > s_prev + 0.5 * length:
-                laps_done -= 1
-            s_prev = s
-            distance = laps_done * length + s
-            cos_yaw, sin_yaw = cos(yaw), sin(yaw)
-            # ηxt along the car's lateral axis: −d / cos Δψ on the path's local tangent
-            # (within 0.2 mm of the exact line intersection on Brands Hatch, and cheaper).
-            if -0.3 < dpsi < 0.3 and -2.0 < offset < 2.0:
-                cross_track = -offset / cos(dpsi)
-            else:
-                cross_track, _ = offset_along(px, py, yaw, hint)
-            xi = lookahead(vx)
-            eta_la, hint_la = offset_along(px + xi * cos_yaw, py + xi * sin_yaw, yaw, hint_la)
-            if needs_front:
-                meas.front_axle_offset, _ = offset_along(px + lf * cos_yaw, py + lf * sin_yaw,
-                                                         yaw, hint)
-            if timing:
-                t1 = clock()
-                t_proj += t1 - t0
-            kappa_ref = reference_curvature(eta_la, vx)
-            if timing:
-                t2 = clock()
-                t_plan += t2 - t1
-            kappa_des = sample(kappa_list, s)
-            meas.vx, meas.vy, meas.yaw_rate, meas.steering = vx, vy, yaw_rate, steering
-            meas.reference_curvature, meas.lookahead_offset = kappa_ref, eta_la
-            meas.lookahead_distance, meas.heading_error = lr + xi, dpsi
-            meas.path_curvature = kappa_des
-            steer_cmd = controller_step(meas)
-            if timing:
-                t3 = clock()
-                t_ctrl += t3 - t2
-            v_des = sample(v_prof, s)
-            v_ahead = sample(v_prof, s + (vx if vx > 1.0 else 1.0) * preview)
-            torque = speed_step(vx, v_des, v_ahead, period)
-            if uniform_mu:
-                mu = (mu0, mu0, mu0, mu0)
-            else:
-                mu = (friction_at(s + lf, offset + half_track),
-                      friction_at(s + lf, offset - half_track),
-                      friction_at(s - lr, offset + half_track),
-                      friction_at(s - lr, offset - half_track))
-            row[k] = (k * period, distance, px, py, pz, yaw, roll, pitch, vx, vy, yaw_rate,
-                      kappa_des, kappa_ref, yaw_rate / vx if vx > 0.5 else 0.0, steer_cmd,
-                      steering, cross_track, offset, dpsi, eta_la, v_des, lateral_accel,
-                      torque, mu[0], mu[1], mu[2], mu[3])
-            ctrl_rows[k] = controller.record_row
-            k += 1
-            # End conditions, judged on this tick's state.
-            i = int(s / ds)
-            if i > n_samples - 1:
-                i = n_samples - 1
-            if offset > wl[i] + verge or -offset > wr[i] + verge:
-                status = "left_road"
-                break
-            if distance >= total_distance:
-                break
-            if vx < stall_speed:
-                slow_since = k * period if slow_since is None else slow_since
-                if k * period - slow_since >= stall_time:
-                    status = "stalled"
+    # The rows kept would make every cyclic-GC pass rescan a growing heap; the loop makes
+    # no reference cycles, so the collector pauses for the run.
+    gc_was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        with _Interrupt() as interrupt:
+            while k < ticks:
+                (px, py, pz, yaw, roll, pitch, vx, vy, yaw_rate, steering, lateral_accel,
+                 _) = read_state()
+                if not (isfinite(px) and isfinite(py) and isfinite(vx) and isfinite(yaw_rate)):
+                    status = "non_finite"
                     break
+                if timing:
+                    t0 = clock()
+                s, offset, dpsi, hint = project(px, py, yaw, hint)
+                if closed and s < s_prev - 0.5 * length:
+                    laps_done += 1
+                elif closed and s > s_prev + 0.5 * length:
+                    laps_done -= 1
+                s_prev = s
+                distance = laps_done * length + s
+                cos_yaw, sin_yaw = cos(yaw), sin(yaw)
+                # ηxt along the car's lateral axis: −d / cos Δψ on the path's local tangent
+                # (within 0.2 mm of the exact line intersection on Brands Hatch, and cheaper).
+                if -0.3 < dpsi < 0.3 and -2.0 < offset < 2.0:
+                    cross_track = -offset / cos(dpsi)
+                else:
+                    cross_track, _ = offset_along(px, py, yaw, hint)
+                xi = lookahead(vx)
+                eta_la, hint_la = offset_along(px + xi * cos_yaw, py + xi * sin_yaw, yaw, hint_la)
+                if needs_front:
+                    meas.front_axle_offset, _ = offset_along(px + lf * cos_yaw, py + lf * sin_yaw,
+                                                             yaw, hint)
+                if timing:
+                    t1 = clock()
+                    t_proj += t1 - t0
+                kappa_ref = reference_curvature(eta_la, vx)
+                if timing:
+                    t2 = clock()
+                    t_plan += t2 - t1
+                kappa_des = sample(kappa_list, s)
+                meas.vx, meas.vy, meas.yaw_rate, meas.steering = vx, vy, yaw_rate, steering
+                meas.reference_curvature, meas.lookahead_offset = kappa_ref, eta_la
+                meas.lookahead_distance, meas.heading_error = lr + xi, dpsi
+                meas.path_curvature = kappa_des
+                steer_cmd = controller_step(meas)
+                if timing:
+                    t3 = clock()
+                    t_ctrl += t3 - t2
+                v_des = sample(v_prof, s)
+                v_ahead = sample(v_prof, s + (vx if vx > 1.0 else 1.0) * preview)
+                torque = speed_step(vx, v_des, v_ahead, period)
+                if uniform_mu:
+                    mu = (mu0, mu0, mu0, mu0)
+                else:
+                    mu = (friction_at(s + lf, offset + half_track),
+                          friction_at(s + lf, offset - half_track),
+                          friction_at(s - lr, offset + half_track),
+                          friction_at(s - lr, offset - half_track))
+                append_row((k * period, distance, px, py, pz, yaw, roll, pitch, vx, vy, yaw_rate,
+                          kappa_des, kappa_ref, yaw_rate / vx if vx > 0.5 else 0.0, steer_cmd,
+                          steering, cross_track, offset, dpsi, eta_la, v_des, lateral_accel,
+                          torque, mu[0], mu[1], mu[2], mu[3]))
+                append_ctrl(controller.record_row)
+                k += 1
+                # End conditions, judged on this tick's state.
+                i = int(s / ds)
+                if i > n_samples - 1:
+                    i = n_samples - 1
+                if offset > wl[i] + verge or -offset > wr[i] + verge:
+                    status = "left_road"
+                    break
+                if distance >= total_distance:
+                    break
+                if vx < stall_speed:
+                    slow_since = k * period if slow_since is None else slow_since
+                    if k * period - slow_since >= stall_time:
+                        status = "stalled"
+                        break
+                else:
+                    slow_since = None
+                if interrupt.hit:
+                    status = "interrupted"
+                    break
+                if timing:
+                    t4 = clock()
+                    advance(steer_cmd, torque, mu, nstep, vx)
+                    t_phys += clock() - t4
+                else:
+                    advance(steer_cmd, torque, mu, nstep, vx)
+                if warnings:
+                    status = "mujoco_warning"
+                    break
+                if show_progress:
+                    prog.update(distance)
             else:
-                slow_since = None
-            if interrupt.hit:
-                status = "interrupted"
-                break
-            if timing:
-                t4 = clock()
-                advance(steer_cmd, torque, mu, nstep, vx)
-                t_phys += clock() - t4
-            else:
-                advance(steer_cmd, torque, mu, nstep, vx)
-            if warnings:
-                status = "mujoco_warning"
-                break
-            if show_progress:
-                prog.update(distance)
-        else:
-            if max_ticks is None:
-                status = "time_limit"  # simulation.time_limit passed before the finish
+                if max_ticks is None:
+                    status = "time_limit"  # simulation.time_limit passed before the finish
+    finally:
+        if gc_was_enabled:
+            gc.enable()
+        mujoco.set_mju_user_warning(None)
     wall = clock() - wall0
-    mujoco.set_mju_user_warning(None)
     prog.close()
-    trace.ticks = k
-    trace.truncate()
+    trace = Trace.from_rows(rows, ctrl_rows, controller.record_shapes())
     trace.meta = {"scenario": sc.name, "track": track.name,
                   "controller": exp.controller_name, "control_period": period}
     if timers is not None:

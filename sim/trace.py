@@ -33,6 +33,17 @@ class Trace:
         width = sum(int(np.prod(s)) if s else 1 for s in shapes.values())
         return cls(np.zeros((ticks, len(SCALARS))), np.zeros((ticks, width)), dict(shapes))
 
+    @classmethod
+    def from_rows(cls, rows: list, controller_rows: list,
+                  shapes: dict[str, tuple[int, ...]]) -> Trace:
+        """A trace from per-tick scalar tuples and controller record rows."""
+        empty = cls.allocate(0, shapes)
+        n = len(rows)
+        scalars = np.array(rows, dtype=np.float64).reshape(n, len(SCALARS))
+        ctrl = np.array(controller_rows, dtype=np.float64).reshape(
+            n, empty.controller_rows.shape[1])
+        return cls(scalars, ctrl, dict(shapes), n)
+
     @property
     def controller(self) -> dict[str, np.ndarray]:
         """The controller's record columns by name (views into ``controller_rows``)."""
@@ -54,10 +65,6 @@ class Trace:
         out = {name: self[name] for name in SCALARS}
         out.update({f"ctrl_{k}": v[: self.ticks] for k, v in self.controller.items()})
         return out
-
-    def truncate(self) -> None:
-        self.scalars = self.scalars[: self.ticks].copy()
-        self.controller_rows = self.controller_rows[: self.ticks].copy()
 
     def sha256(self) -> str:
         """A hash of every array's bytes, in a fixed order: equal hashes mean a

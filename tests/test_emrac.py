@@ -110,10 +110,13 @@ def test_planner_look_ahead_law_and_clip():
     assert planner.curvature(-100.0, 10.0) == pytest.approx(-NOMINAL.max_curvature)
 
 
-def test_nominal_plant_follows_the_reference_model():
+@pytest.mark.parametrize("model", ["lag", "pade", "none"])
+def test_nominal_plant_follows_the_reference_model(model):
+    p = dataclasses.replace(NOMINAL, actuator_model=model,
+                            actuator_time_constant=0.0 if model == "none" else 0.1)
     kappa, length = corner_profile(repeats=4)
-    ctrl = Emrac(NOMINAL)
-    run = simulate(ctrl, NOMINAL, planner_for(NOMINAL), kappa, length / 15.0)
+    ctrl = Emrac(p)
+    run = simulate(ctrl, p, planner_for(p), kappa, length / 15.0)
     xe = np.abs(run.records["xe"]).max(axis=0)
     assert xe[2] < 1e-3 and xe[3] < 1e-3  # ηe, Δψ model-following error (m, rad)
     assert np.abs(run.records["delta_K"]).max() < 1e-3  # gains stay at nominal
