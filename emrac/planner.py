@@ -44,9 +44,13 @@ class LookAheadPlanner:
         """dla = lr + ξla (m)."""
         return self.lr + self.distance_ahead_of_cg(vx)
 
-    def curvature(self, lookahead_offset: float, vx: float) -> float:
-        """κref (1/m) from the path's offset ηe,la at the look-ahead point."""
-        d = self.lookahead_distance(vx)
+    def curvature(self, lookahead_offset: float, vx: float,
+                  distance_ahead_of_cg: float | None = None) -> float:
+        """κref (1/m) from the path's offset ηe,la at the look-ahead point (ξla may be passed
+        in when the caller has it already)."""
+        xi = self.distance_ahead_of_cg(vx) if distance_ahead_of_cg is None \
+            else distance_ahead_of_cg
+        d = self.lr + xi
         if self.lookahead.exact:
             kappa = 2.0 * lookahead_offset / (d * d + lookahead_offset * lookahead_offset)
         else:

@@ -181,6 +181,7 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
     preview = speed_ctrl.gains.preview
 
     def sample(values: list, s: float) -> float:
+        """Linear interpolation of a per-sample list at arc length s."""
         f = s / ds
         i = int(f)
         if closed:
@@ -266,7 +267,7 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
                 if timing:
                     t1 = clock()
                     t_proj += t1 - t0
-                kappa_ref = reference_curvature(eta_la, vx)
+                kappa_ref = reference_curvature(eta_la, vx, xi)
                 if timing:
                     t2 = clock()
                     t_plan += t2 - t1
