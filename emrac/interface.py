@@ -10,9 +10,8 @@ columnar trace and copy one row per tick without allocating.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from collections.abc import Sequence
 from typing import Protocol
-
-import numpy as np
 
 
 @dataclass(slots=True)
@@ -45,7 +44,7 @@ class Controller(Protocol):
 
     name: str
     period: float
-    record_row: np.ndarray
+    record_row: Sequence[float]
     needs_front_axle: bool  # whether the runner must measure ``front_axle_offset``
 
     def reset(self) -> None: ...

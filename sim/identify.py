@@ -162,7 +162,6 @@ def identify(tyre_mode: str = "scheduled", speeds=(10.0, 15.0, 20.0),
     steering = steering or SteeringSettings()
     settings = PlantSettings(scene=SceneSettings(timestep=timestep, steering=steering),
                              tyres=TyreSettings(mode=tyre_mode))
-    warnings_before = 0
     plant = Plant(None, replace(settings, scene=replace(settings.scene,
                                                         steering=SteeringSettings("none"))))
     cfs, crs, grads = [], [], []
@@ -175,7 +174,7 @@ def identify(tyre_mode: str = "scheduled", speeds=(10.0, 15.0, 20.0),
         crs.append(cr)
         grads.append(k)
     limits = [{"mu": mu, "lateral_accel_max_mps2": friction_limit(plant, mu)} for mu in mus]
-    warnings_count = warnings_before + _warnings(plant)
+    warnings_count = _warnings(plant)
     step_plant = Plant(None, settings)
     dead, t63 = steering_step(step_plant)
     warnings_count += _warnings(step_plant)
