@@ -9,8 +9,8 @@ columnar trace and copy one row per tick without allocating.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Protocol
 
 
