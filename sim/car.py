@@ -18,7 +18,8 @@ class VehicleState(NamedTuple):
 
     ``x``, ``y`` CG position (m); ``yaw`` ψ (rad); ``vx``, ``vy`` body-frame velocity at the
     CG (m/s); ``yaw_rate`` rz (rad/s); ``steering`` applied front road-wheel angle δf
-    (rad, mean of the two wheels); ``lateral_accel`` ay in the body frame (m/s²);
+    (rad, mean of the two wheels); ``lateral_accel`` ay in the body frame (m/s², from qacc:
+    the acceleration the last physics step integrated, 2 ms old at most);
     ``wheel_speeds`` spin rates fl, fr, rl, rr (rad/s); ``roll``, ``pitch`` (rad).
     """
 
