@@ -27,8 +27,8 @@ from operator import mul, sub
 import numpy as np
 
 from .design import DesignSchedule, DesignWeights, cached_schedule
-from .interface import Measurement
-from .model import VehicleParams
+from .interface import Measurement, record_slices, record_width
+from .model import VehicleParams, saturate_steering
 
 
 @dataclass(frozen=True)
@@ -126,9 +126,6 @@ class Emrac:
         self._last = len(sch.speeds) - 2
         self._row = np.empty(self._table.shape[1])
         width = sch.table.shape[1]
-        self._sl = {"K0": sch.sl_K0, "KR0": sch.sl_KR0, "Ce": sch.sl_Ce, "Phi": sch.sl_Phi,
-                    "Gamma": sch.sl_Gamma, "bound": slice(width, width + n),
-                    "kr_bound": width + n}
         # Plain ints for the tick: K0 | KR0 | Ce | Φ (row-major) | Γ | bounds | KR bound.
         self._i_kr0, self._i_ce = sch.sl_KR0, sch.sl_Ce.start
         self._i_phi, self._i_gamma = sch.sl_Phi.start, sch.sl_Gamma.start
@@ -147,7 +144,6 @@ class Emrac:
         n = self.n
         self._x = [0.0] * n
         self._xm = [0.0] * n
-        self._xe = [0.0] * n
         self._K = [0.0] * n
         self._dk = [0.0] * n  # ΔKI = KI − K0(vx)
         self.delta_reference_gain = 0.0
@@ -161,7 +157,7 @@ class Emrac:
         self._kappa_prev = 0.0
         self._eta = self._dpsi = 0.0
         self._started = False
-        self.record_row = [0.0] * (5 * n + 6)
+        self.record_row = [0.0] * record_width(self._layout)
 
     def step(self, m: Measurement) -> float:
         g, T, n = self.gains, self.period, self.n
@@ -223,17 +219,10 @@ class Emrac:
         phi = self.switching_gain * ye / (abs(ye) + g.switching_width)
         # 4. Output with amplitude and rate saturation.
         u = sum(map(mul, K, x)) + KR * kappa + phi
-        u_prev = self.u
-        lo, hi = u_prev - self._max_step, u_prev + self._max_step
-        if lo < -self._limit:
-            lo = -self._limit
-        if hi > self._limit:
-            hi = self._limit
-        self.saturated = u < lo or u > hi
-        u = lo if u < lo else (hi if u > hi else u)
+        u, self.saturated = saturate_steering(u, self.u, self._limit, self._max_step)
         # 5. Reference model, exact over the next period: xm ← Φ xm + Γ κref.
         self._xm = _propagate(row, self._i_phi, self._i_gamma, xm, kappa, n)
-        self._xe, self._K = xe, K
+        self._K = K
         self.ye, self.reference_gain, self.switching, self.u = ye, KR, phi, u
         self.reference_curvature = kappa
         self._kappa_prev = kappa
@@ -246,13 +235,9 @@ class Emrac:
         return dict(self._layout)
 
     def record(self) -> dict:
-        out, start = {}, 0
-        for name, shape in self._layout.items():
-            size = shape[0] if shape else 1
-            values = self.record_row[start:start + size]
-            out[name] = np.array(values) if shape else values[0]
-            start += size
-        return out
+        row = self.record_row
+        return {name: np.array(row[sl]) if self._layout[name] else row[sl.start]
+                for name, sl in record_slices(self._layout).items()}
 
     # -- inspection ----------------------------------------------------------------------
     @property
@@ -274,23 +259,26 @@ class Emrac:
     def K(self) -> np.ndarray:
         return np.array(self._K)
 
-    def bounds_at(self, vx: float) -> tuple[np.ndarray, float]:
-        """The element-wise bounds on ΔK and ΔKR at speed ``vx``: the grid's b|K0|, b|KR0|
-        interpolated (the same bounds the adaptation clamps to)."""
-        upper, kr_bound = self.bounds_along(np.array([vx]))
-        return upper[0], float(kr_bound[0])
-
     def bounds_along(self, vx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``bounds_at`` for an array of speeds (for checking a trace)."""
+        """The element-wise bounds on ΔK (ticks × n) and ΔKR (ticks) at the speeds ``vx``:
+        the grid's b|K0|, b|KR0| interpolated, the same bounds the adaptation clamps to."""
         speeds = self.schedule.speeds
         v = np.clip(vx, speeds[0], speeds[-1])
-        sl = self._sl
-        cols = range(sl["bound"].start, sl["bound"].stop)
+        cols = range(self._i_bound, self._i_bound + self.n)
         upper = np.stack([np.interp(v, speeds, self._table[:, c]) for c in cols], axis=1)
-        return upper, np.interp(v, speeds, self._table[:, sl["kr_bound"]])
+        return upper, np.interp(v, speeds, self._table[:, self._i_kr_bound])
+
+    def within_bounds_along(self, vx: np.ndarray, delta_K: np.ndarray, delta_KR: np.ndarray,
+                            KN: np.ndarray) -> bool:
+        """Whether adapted gains (one row per speed in ``vx``, e.g. a run's trace) stayed
+        inside their bounds, and 0 ≤ KN ≤ KN,max."""
+        upper, kr_bound = self.bounds_along(np.asarray(vx, dtype=float))
+        return bool(np.all(np.abs(delta_K) <= upper + 1e-9)
+                    and np.all(np.abs(delta_KR) <= kr_bound + 1e-9)
+                    and np.all((KN >= 0) & (self.gains.switching_gain_max + 1e-15 >= KN)))
 
     def gains_within_bounds(self, vx: float) -> bool:
-        upper, kr_bound = self.bounds_at(vx)
-        ok_k = bool(np.all(np.abs(self.delta_gain) <= upper + 1e-12))
-        ok_kr = abs(self.delta_reference_gain) <= kr_bound + 1e-12
-        return ok_k and ok_kr and 0.0 <= self.switching_gain <= self.gains.switching_gain_max
+        """Whether the gains now are inside their bounds at speed ``vx``."""
+        return self.within_bounds_along(np.array([vx]), self.delta_gain[None, :],
+                                        np.array([self.delta_reference_gain]),
+                                        np.array([self.switching_gain]))

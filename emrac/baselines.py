@@ -23,7 +23,7 @@ import math
 from .adaptive import Emrac
 from .design import DesignWeights
 from .interface import Measurement
-from .model import VehicleParams
+from .model import VehicleParams, saturate_steering
 
 
 class _Saturating:
@@ -44,11 +44,8 @@ class _Saturating:
 
     def _saturate(self, u: float) -> float:
         p = self.params
-        step = p.steer_rate_limit * self.period
-        lo = max(-p.steer_limit, self.u - step)
-        hi = min(p.steer_limit, self.u + step)
-        self.saturated = u < lo or u > hi
-        self.u = min(max(u, lo), hi)
+        self.u, self.saturated = saturate_steering(u, self.u, p.steer_limit,
+                                                   p.steer_rate_limit * self.period)
         return self.u
 
     def record_shapes(self) -> dict[str, tuple[int, ...]]:

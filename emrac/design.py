@@ -61,8 +61,9 @@ def design(p: VehicleParams, vx: float, w: DesignWeights | None = None) -> Refer
 
 class DesignSchedule:
     """Designs tabulated on a speed grid, linearly interpolated in between (and held at
-    the ends). Everything a controller tick needs is packed in one row per speed, so one
-    interpolation gives K0, KR0, Ce, Φ, Γ at once."""
+    the ends). Everything a controller tick needs is packed in one row per speed
+    (K0 | KR0 | Ce | Φ row-major | Γ, sliced by the ``sl_*`` attributes), so a controller
+    interpolates once per tick."""
 
     def __init__(self, p: VehicleParams, period: float, weights: DesignWeights | None = None,
                  speeds: np.ndarray | None = None):
@@ -73,9 +74,6 @@ class DesignSchedule:
         self.n = n
         rows = [self._row(design(p, float(v), self.weights), period) for v in self.speeds]
         self.table = np.array(rows)
-        self.slopes = np.diff(self.table, axis=0) / np.diff(self.speeds)[:, None]
-        self._v0, self._dv = float(self.speeds[0]), float(self.speeds[1] - self.speeds[0])
-        self._uniform = bool(np.allclose(np.diff(self.speeds), self._dv))
         # Slices into a packed row.
         self.sl_K0 = slice(0, n)
         self.sl_KR0 = n
@@ -91,30 +89,12 @@ class DesignSchedule:
         zoh = expm(aug * period)
         return np.concatenate([d.K0, [d.KR0], d.Ce, zoh[:n, :n].ravel(), zoh[:n, n]])
 
-    def row(self, vx: float, out: np.ndarray) -> np.ndarray:
-        """Interpolated packed row at speed ``vx`` written into ``out``."""
-        if self._uniform:
-            f = (vx - self._v0) / self._dv
-            i = int(f)
-            if i < 0:
-                i, f = 0, 0.0
-            elif i >= len(self.speeds) - 1:
-                i, f = len(self.speeds) - 2, float(len(self.speeds) - 2) + 1.0
-            dv = (f - i) * self._dv
-        else:  # pragma: no cover - default grids are uniform
-            i = int(np.clip(np.searchsorted(self.speeds, vx) - 1, 0, len(self.speeds) - 2))
-            dv = min(max(vx, self.speeds[0]), self.speeds[-1]) - self.speeds[i]
-        np.multiply(self.slopes[i], dv, out=out)
-        out += self.table[i]
-        return out
-
     def at(self, vx: float) -> dict[str, np.ndarray | float]:
         """The interpolated design at ``vx``, unpacked (for inspection and tests)."""
-        row = self.row(vx, np.empty(self.table.shape[1]))
+        row = np.array([np.interp(vx, self.speeds, col) for col in self.table.T])
         n = self.n
-        return {"K0": row[self.sl_K0].copy(), "KR0": float(row[self.sl_KR0]),
-                "Ce": row[self.sl_Ce].copy(), "Phi": row[self.sl_Phi].reshape(n, n).copy(),
-                "Gamma": row[self.sl_Gamma].copy()}
+        return {"K0": row[self.sl_K0], "KR0": float(row[self.sl_KR0]), "Ce": row[self.sl_Ce],
+                "Phi": row[self.sl_Phi].reshape(n, n), "Gamma": row[self.sl_Gamma]}
 
 
 @lru_cache(maxsize=32)

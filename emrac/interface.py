@@ -3,12 +3,13 @@
 A simulator (or a test's linear plant) fills a ``Measurement`` each control tick and calls
 ``step``; the controller returns the road-wheel angle command. ``record`` lists the
 per-tick values a user wants to plot, as fixed-size arrays or floats; ``record_row`` holds
-the same values packed flat in ``record_shapes`` order, so a runner can pre-allocate a
-columnar trace and copy one row per tick without allocating.
+the same values packed flat in ``record_shapes`` order (``record_slices`` says where), so
+a runner collects a columnar trace one row per tick.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol
@@ -37,6 +38,20 @@ class Measurement:
     front_axle_offset: float = 0.0
     heading_error: float = 0.0
     path_curvature: float = 0.0
+
+
+def record_slices(shapes: dict[str, tuple[int, ...]]) -> dict[str, slice]:
+    """Where each named value sits in a flat record row (``record_shapes`` order)."""
+    out, start = {}, 0
+    for name, shape in shapes.items():
+        size = math.prod(shape)
+        out[name] = slice(start, start + size)
+        start += size
+    return out
+
+
+def record_width(shapes: dict[str, tuple[int, ...]]) -> int:
+    return sum(math.prod(shape) for shape in shapes.values())
 
 
 class Controller(Protocol):

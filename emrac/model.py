@@ -103,3 +103,19 @@ def lateral_model(p: VehicleParams, vx: float) -> tuple[np.ndarray, np.ndarray, 
         A[4, 4], B[4] = -2.0 / tau, 2.0 / tau
         B[0], B[1] = -bv, -br
     return A, B, E
+
+
+def saturate_steering(u: float, previous: float, limit: float, max_step: float
+                      ) -> tuple[float, bool]:
+    """Clamp a command to ±``limit`` and to ±``max_step`` from the ``previous`` one (rate
+    limit × period); also say whether it was clamped (for anti-windup)."""
+    lo, hi = previous - max_step, previous + max_step
+    if lo < -limit:
+        lo = -limit
+    if hi > limit:
+        hi = limit
+    if u < lo:
+        return lo, True
+    if u > hi:
+        return hi, True
+    return u, False

@@ -342,18 +342,8 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
         timers.update(projection=t_proj, planner=t_plan, controller=t_ctrl, physics=t_phys,
                       wall=wall, ticks=k)
     within = True
-    if hasattr(controller, "gains_within_bounds") and k:
-        within = _gains_within_bounds(controller, trace)
+    if hasattr(controller, "within_bounds_along") and k:
+        within = controller.within_bounds_along(trace["vx"], trace["ctrl_delta_K"],
+                                                trace["ctrl_delta_KR"], trace["ctrl_KN"])
     return RunResult(trace, status, wall, k * period, max(distance, 0.0), exp, within,
                      warnings[:5])
-
-
-def _gains_within_bounds(controller, trace: Trace) -> bool:
-    """Every tick's adapted gains inside their element-wise bounds (checked on the trace
-    against the controller's bounds at each tick's speed)."""
-    upper, kr_bound = controller.bounds_along(trace["vx"])
-    ok = bool(np.all(np.abs(trace["ctrl_delta_K"]) <= upper + 1e-9))
-    ok &= bool(np.all(np.abs(trace["ctrl_delta_KR"]) <= kr_bound + 1e-9))
-    kn = trace["ctrl_KN"]
-    ok &= bool(np.all((kn >= 0) & (kn <= controller.gains.switching_gain_max + 1e-15)))
-    return ok

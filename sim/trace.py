@@ -7,6 +7,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from emrac.interface import record_slices, record_width
+
 # Scalar columns, in the order the runner writes them each tick.
 SCALARS = (
     "time", "s", "x", "y", "z", "yaw", "roll", "pitch", "vx", "vy", "yaw_rate",
@@ -29,31 +31,20 @@ class Trace:
     meta: dict = field(default_factory=dict)
 
     @classmethod
-    def allocate(cls, ticks: int, shapes: dict[str, tuple[int, ...]]) -> Trace:
-        width = sum(int(np.prod(s)) if s else 1 for s in shapes.values())
-        return cls(np.zeros((ticks, len(SCALARS))), np.zeros((ticks, width)), dict(shapes))
-
-    @classmethod
     def from_rows(cls, rows: list, controller_rows: list,
                   shapes: dict[str, tuple[int, ...]]) -> Trace:
         """A trace from per-tick scalar tuples and controller record rows."""
-        empty = cls.allocate(0, shapes)
         n = len(rows)
         scalars = np.array(rows, dtype=np.float64).reshape(n, len(SCALARS))
-        ctrl = np.array(controller_rows, dtype=np.float64).reshape(
-            n, empty.controller_rows.shape[1])
+        ctrl = np.array(controller_rows, dtype=np.float64).reshape(n, record_width(shapes))
         return cls(scalars, ctrl, dict(shapes), n)
 
     @property
     def controller(self) -> dict[str, np.ndarray]:
         """The controller's record columns by name (views into ``controller_rows``)."""
-        out, start = {}, 0
-        for name, shape in self.shapes.items():
-            size = int(np.prod(shape)) if shape else 1
-            block = self.controller_rows[:, start:start + size]
-            out[name] = block.reshape(-1, *shape) if shape else block[:, 0]
-            start += size
-        return out
+        return {name: self.controller_rows[:, sl].reshape(-1, *self.shapes[name])
+                if self.shapes[name] else self.controller_rows[:, sl.start]
+                for name, sl in record_slices(self.shapes).items()}
 
     def __getitem__(self, name: str) -> np.ndarray:
         """A scalar column by name, or a controller column as ``ctrl_<name>``."""
