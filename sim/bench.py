@@ -21,11 +21,9 @@ from .scenario import load_scenario
 def _raw(exp: Experiment, ticks: int, nstep: int) -> float:
     """Wall time of ``ticks`` × mj_step(nstep) with constant controls: the car rolling at
     its start speed with the tyre softness of that speed, nothing else in Python."""
-    plant, track = exp.plant, exp.track
-    x, y = track.position_at(0.0)
-    v0 = float(exp.profile.at(0.0))
-    plant.place(float(x), float(y), float(track.heading_at(0.0)), v0)
-    plant.tyres.update(v0, (exp.friction.mu,) * 4)
+    plant = exp.plant
+    exp.place_at_start()
+    plant.tyres.update(float(exp.profile.at(0.0)), (exp.friction.mu,) * 4)
     plant.car.set_steering(0.0)
     plant.car.set_torque(plant.rolling_torque)
     m, d = plant.model, plant.data

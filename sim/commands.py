@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +12,7 @@ from tracks import InputError
 from .cli import ROBUSTNESS_CASES, exit_code
 from .metrics import compute_metrics
 from .output import atomic_write, check_writable, write_json
+from .progress import progress_wanted
 from .runner import Experiment, RunResult, run
 from .scenario import load_scenario
 
@@ -51,10 +50,6 @@ def check_live(args) -> None:
                              f"{VIEWER_PORT}; start one with `rerun`, or use --rrd")
 
 
-def _progress_wanted(args) -> bool:
-    return not args.quiet and sys.stderr.isatty() and not os.environ.get("CI")
-
-
 def cmd_run(args) -> int:
     sc = load_scenario(args.scenario, args.set)
     check_live(args)
@@ -72,7 +67,7 @@ def cmd_run(args) -> int:
     exp = Experiment.build(sc, track_override=args.track)
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
-    result = run(exp, progress=_progress_wanted(args))
+    result = run(exp, progress=progress_wanted(args.quiet))
     metrics = compute_metrics(result)
     if metrics_path is not None:
         write_json(metrics_path, metrics)
@@ -133,7 +128,7 @@ def cmd_robustness(args) -> int:
     experiments = [Experiment.build(sc) for sc in scenarios]
     results = []
     for exp in experiments:
-        results.append(run(exp, progress=_progress_wanted(args)))
+        results.append(run(exp, progress=progress_wanted(args.quiet)))
         if results[-1].status == "interrupted":
             break
     rows = [compute_metrics(r) for r in results]

@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import json
 import os
-import sys
-import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
 from tracks import InputError
@@ -14,6 +12,7 @@ from tracks import InputError
 from .commands import check_live, print_summary, write_recording
 from .metrics import compute_metrics
 from .output import check_writable
+from .progress import Progress, progress_wanted
 from .runner import Experiment, run
 from .scenario import CONTROLLERS, known_scenarios, load_scenario
 
@@ -53,19 +52,13 @@ def cmd_compare(args) -> int:
     jobs = args.jobs or os.cpu_count() or 1
     keep = args.rrd is not None or args.live
     results: dict[tuple[str, str], tuple] = {}
-    show = not args.quiet and sys.stderr.isatty() and not os.environ.get("CI")
-    start = time.perf_counter()
+    bar = Progress(len(pairs), progress_wanted(args.quiet), delay=0.0, unit="runs")
     with ProcessPoolExecutor(max_workers=min(jobs, len(pairs))) as pool:
         futures = {pool.submit(_one, s, c, list(args.set), keep): (s, c) for s, c in pairs}
         for done, future in enumerate(as_completed(futures), start=1):
             results[futures[future]] = future.result()
-            if show:
-                bar = "#" * int(30 * done / len(pairs))
-                sys.stderr.write(f"\r  [{bar:<30}] {done}/{len(pairs)} runs  "
-                                 f"{time.perf_counter() - start:5.1f} s")
-                sys.stderr.flush()
-    if show:
-        sys.stderr.write("\n")
+            bar.update(done)
+    bar.close()
     rows = [results[p][0] for p in pairs]
     if keep:
         write_recording(args.rrd, [(f"{s}-{c}", results[(s, c)][1]) for s, c in pairs],

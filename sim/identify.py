@@ -16,7 +16,6 @@ import numpy as np
 
 from .plant import Plant, PlantSettings
 from .scene import SceneSettings, SteeringSettings
-from .speed_control import SpeedController
 from .tyres import TyreSettings
 
 GRAVITY = 9.81
@@ -32,36 +31,30 @@ class SteadyState:
     lateral_accel: float
 
 
-def _speed_controller(plant: Plant) -> SpeedController:
-    g = plant.car.geometry
-    return SpeedController(g.mass, g.wheel_radius, plant.rolling_torque,
-                           plant.settings.drag_area)
-
-
 def drive(plant: Plant, speed: float, steering, duration: float, mu: float = 1.0,
-          record: bool = False) -> list:
+          period: float = CONTROL_PERIOD, until=None) -> list:
     """Drive at ``speed`` with ``steering(t)`` (a float or a function of time) for
-    ``duration`` s; returns the states at each control tick when ``record``."""
-    nstep = int(round(CONTROL_PERIOD / plant.timestep))
-    ctrl = _speed_controller(plant)
+    ``duration`` s, holding commands over ``period``; returns the state after each period.
+    ``until(state)`` ends the drive early when it turns true (checked before each step)."""
+    nstep = int(round(period / plant.timestep))
+    ctrl = plant.speed_controller()
     plant.place(0.0, 0.0, 0.0, speed)
     states = []
     wheel_mu = (mu, mu, mu, mu)
     steer_fn = steering if callable(steering) else (lambda _t: steering)
-    for k in range(int(round(duration / CONTROL_PERIOD))):
+    for k in range(int(round(duration / period))):
         st = plant.state()
-        torque = ctrl.step(st.vx, speed, speed, CONTROL_PERIOD)
-        plant.advance(steer_fn(k * CONTROL_PERIOD), torque, wheel_mu, nstep)
-        if record:
-            states.append(plant.state())
-    if not record:
+        if until is not None and until(st):
+            break
+        torque = ctrl.step(st.vx, speed, speed, period)
+        plant.advance(steer_fn(k * period), torque, wheel_mu, nstep)
         states.append(plant.state())
     return states
 
 
 def steady_circle(plant: Plant, speed: float, steering: float, duration: float = 5.0
                   ) -> SteadyState:
-    states = drive(plant, speed, steering, duration, record=True)
+    states = drive(plant, speed, steering, duration)
     tail = states[-int(1.0 / CONTROL_PERIOD):]
     mean = {k: float(np.mean([getattr(s, k) for s in tail]))
             for k in ("vx", "vy", "yaw_rate", "steering")}
@@ -114,41 +107,27 @@ def friction_limit(plant: Plant, mu: float, speed: float = 15.0, ramp: float = 0
     """Peak lateral acceleration (m/s², body frame, 0.5 s moving average) while the
     steering ramps up slowly (``ramp`` rad/s) at constant speed on a road of friction
     ``mu``. The ramp ends once the car lets go (side-slip beyond 10° or roll beyond 8°)."""
-    nstep = int(round(CONTROL_PERIOD / plant.timestep))
-    ctrl = _speed_controller(plant)
-    plant.place(0.0, 0.0, 0.0, speed)
-    ay = []
-    duration = 12.0 * mu / 0.6 + 4.0
-    for k in range(int(round(duration / CONTROL_PERIOD))):
-        st = plant.state()
-        if abs(st.vy) > math.tan(math.radians(10)) * max(st.vx, 1.0) or \
-                abs(st.roll) > math.radians(8):
-            break
-        torque = ctrl.step(st.vx, speed, speed, CONTROL_PERIOD)
-        plant.advance(ramp * k * CONTROL_PERIOD, torque, (mu,) * 4, nstep)
-        ay.append(abs(plant.state().lateral_accel))
+    slip, roll = math.tan(math.radians(10)), math.radians(8)
+
+    def let_go(st) -> bool:
+        return abs(st.vy) > slip * max(st.vx, 1.0) or abs(st.roll) > roll
+
+    states = drive(plant, speed, lambda t: ramp * t, 12.0 * mu / 0.6 + 4.0, mu=mu,
+                   until=let_go)
+    ay = [abs(s.lateral_accel) for s in states]
     window = int(0.5 / CONTROL_PERIOD)
-    smooth = np.convolve(ay, np.ones(window) / window, mode="valid")
-    return float(smooth.max())
+    return float(np.convolve(ay, np.ones(window) / window, mode="valid").max())
 
 
 def steering_step(plant: Plant, step: float = 0.02, speed: float = 15.0
                   ) -> tuple[float, float]:
     """Dead time (first 1 % of the step) and 63 % time (s) of the applied front steering
     angle after a step in the command, sampled at every physics step."""
-    plant.place(0.0, 0.0, 0.0, speed)
-    ctrl = _speed_controller(plant)
-    dt = plant.timestep
-    times, angles = [], []
-    t, t_step = 0.0, 0.2
-    while t < t_step + 1.0:
-        st = plant.state()
-        torque = ctrl.step(st.vx, speed, speed, dt)
-        plant.advance(step if t >= t_step - 1e-12 else 0.0, torque, (1.0,) * 4, 1)
-        t += dt
-        times.append(t - t_step)
-        angles.append(plant.state().steering)
-    times, angles = np.array(times), np.array(angles)
+    dt, t_step = plant.timestep, 0.2
+    states = drive(plant, speed, lambda t: step if t >= t_step - 1e-12 else 0.0,
+                   t_step + 1.0, period=dt)
+    times = np.arange(1, len(states) + 1) * dt - t_step  # each state is a step's end
+    angles = np.array([s.steering for s in states])
     final = np.mean(angles[-50:])
     dead = times[np.argmax(angles > 0.01 * final)] - dt  # sample when it left
     t63 = times[np.argmax(angles > 0.63 * final)]

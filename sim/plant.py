@@ -11,6 +11,7 @@ import tracks
 
 from .car import Car, VehicleState
 from .scene import SceneSettings, build_scene
+from .speed_control import SpeedController
 from .tyres import TyreModel, TyreSettings
 
 DRAG_AREA = 0.7  # Cd·A (m²) of a mid-size saloon
@@ -44,6 +45,12 @@ class Plant:
     @property
     def rolling_torque(self) -> float:
         return 4 * ROLLING_TORQUE
+
+    def speed_controller(self) -> SpeedController:
+        """A speed controller for this car: its mass, wheel radius and resistances."""
+        g = self.car.geometry
+        return SpeedController(g.mass, g.wheel_radius, self.rolling_torque,
+                               self.settings.drag_area)
 
     def place(self, x: float, y: float, yaw: float, speed: float) -> None:
         self.car.place(x, y, yaw, speed)

@@ -11,7 +11,6 @@ from __future__ import annotations
 import gc
 import math
 import signal
-import sys
 import time
 from dataclasses import dataclass, field
 
@@ -24,9 +23,9 @@ from tracks import InputError, TrackProjector
 
 from .controllers import make_controller, vehicle_params
 from .plant import Plant, PlantSettings
+from .progress import Progress
 from .scenario import Scenario
 from .scene import SceneSettings, SteeringSettings
-from .speed_control import SpeedController
 from .trace import Trace
 from .tyres import FrictionMap, FrictionPatch, TyreSettings
 
@@ -51,11 +50,8 @@ class Experiment:
               controller: str | None = None) -> Experiment:
         params = vehicle_params(sc)
         spec = track_override or sc.track_spec()
-        if spec == "gaydon":
-            track = tracks.gaydon()
-        else:
-            track = tracks.load_track(spec, max_curvature=params.max_curvature,
-                                      smoothing=sc["track.smoothing"], verge=sc["track.verge"])
+        track = tracks.load_track(spec, max_curvature=params.max_curvature,
+                                  smoothing=sc["track.smoothing"], verge=sc["track.verge"])
         laps = sc["laps"]
         if laps > 1 and not track.closed:
             raise InputError(sc.source, f"laps = {laps} on the open track {track.name!r} "
@@ -68,9 +64,7 @@ class Experiment:
                                     accel=sp["accel"], brake=sp["brake"],
                                     v_start=sp["v_start"],
                                     friction_fraction=sp["friction_fraction"])
-        mu_along = np.array([min(friction.at(s, -50.0), friction.at(s, 0.0),
-                                 friction.at(s, 50.0), _patch_min(friction, s))
-                             for s in track.s])
+        mu_along = np.array([friction.min_across(s) for s in track.s])
         profile = tracks.speed_profile(track, limits, friction=mu_along)
         st = sc["steering"]
         plant = Plant(track, PlantSettings(
@@ -81,9 +75,13 @@ class Experiment:
                                sc["tyres.cornering_stiffness_rear"])))
         return cls(sc, track, profile, friction, plant, controller or sc["controller"], laps)
 
-
-def _patch_min(friction: FrictionMap, s: float) -> float:
-    return min([p.mu for p in friction.patches if p.s_start <= s < p.s_end] + [friction.mu])
+    def place_at_start(self) -> tuple[float, float, float]:
+        """Put the car on the centreline at s = 0, heading along it at the profile's
+        speed; returns the pose (x, y, heading)."""
+        x, y = (float(c) for c in self.track.position_at(0.0))
+        heading = float(self.track.heading_at(0.0))
+        self.plant.place(x, y, heading, float(self.profile.at(0.0)))
+        return x, y, heading
 
 
 @dataclass
@@ -120,27 +118,6 @@ class _Interrupt:
             signal.signal(signal.SIGINT, self._previous)
 
 
-class _Progress:
-    def __init__(self, total: float, enabled: bool):
-        self.total, self.enabled = total, enabled
-        self.start = time.perf_counter()
-        self._next = self.start + 2.0  # only runs longer than a couple of seconds
-
-    def update(self, done: float) -> None:
-        now = time.perf_counter()
-        if not self.enabled or now < self._next:
-            return
-        self._next = now + 0.25
-        frac = min(done / self.total, 1.0) if self.total > 0 else 1.0
-        bar = "#" * int(30 * frac)
-        sys.stderr.write(f"\r  [{bar:<30}] {100 * frac:5.1f}%  {now - self.start:5.1f} s")
-        sys.stderr.flush()
-
-    def close(self) -> None:
-        if self.enabled and time.perf_counter() > self.start + 2.0:
-            sys.stderr.write("\n")
-
-
 def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
         timers: dict | None = None) -> RunResult:
     """Drive the experiment's car around its track. ``timers`` (a dict) collects the wall
@@ -155,8 +132,7 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
     planner = LookAheadPlanner(LookAhead(la["time"], la["minimum"], la["maximum"],
                                          la["exact"]), params.lr, params.max_curvature)
     geometry = plant.car.geometry
-    speed_ctrl = SpeedController(geometry.mass, geometry.wheel_radius, plant.rolling_torque,
-                                 plant.settings.drag_area)
+    speed_ctrl = plant.speed_controller()
     projector = TrackProjector(track)
     length, closed = track.length, track.closed
     total_distance = length * exp.laps if closed else length
@@ -172,38 +148,20 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
     needs_front = controller.needs_front_axle
 
     # Fast scalar lookups on the uniform grids.
-    v_prof = exp.profile.speed.tolist()
-    kappa_list = track.curvature.tolist()
+    desired_speed = track.sampler(exp.profile.speed)
+    desired_curvature = track.sampler(track.curvature)
     wl, wr = track.width_left.tolist(), track.width_right.tolist()
     verge = track.verge
     n_samples = track.size
     ds = track.spacing
     preview = speed_ctrl.gains.preview
 
-    def sample(values: list, s: float) -> float:
-        """Linear interpolation of a per-sample list at arc length s."""
-        f = s / ds
-        i = int(f)
-        if closed:
-            i %= n_samples
-            j = (i + 1) % n_samples
-        else:
-            if i >= n_samples - 1:
-                return values[-1]
-            i = max(i, 0)
-            j = i + 1
-        w = f - int(f)
-        return values[i] + (values[j] - values[i]) * w
-
     stall_speed, stall_time = sc["simulation.stall_speed"], sc["simulation.stall_time"]
     uniform_mu = not exp.friction.patches
     mu0 = exp.friction.mu
     half_track, lf, lr = 0.5 * geometry.track_width, geometry.lf, geometry.lr
 
-    s0 = 0.0
-    x0, y0 = track.position_at(s0)
-    v0 = float(exp.profile.at(s0))
-    plant.place(float(x0), float(y0), float(track.heading_at(s0)), v0)
+    x0, y0, heading0 = exp.place_at_start()
     controller.reset()
     speed_ctrl.reset()
 
@@ -211,14 +169,14 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
     mujoco.set_mju_user_warning(warnings.append)
     status = "finished"
     meas = Measurement()
-    hint = projector.nearest_index(float(x0), float(y0), float(track.heading_at(s0)))
+    hint = projector.nearest_index(x0, y0, heading0)
     hint_la = hint
     laps_done, s_prev = 0, 0.0
     slow_since = None
     t_proj = t_plan = t_ctrl = t_phys = 0.0
     clock = time.perf_counter
     timing = timers is not None
-    prog = _Progress(total_distance, progress)
+    prog = Progress(total_distance, progress)
     wall0 = clock()
     k = 0
     distance = 0.0
@@ -271,7 +229,7 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
                 if timing:
                     t2 = clock()
                     t_plan += t2 - t1
-                kappa_des = sample(kappa_list, s)
+                kappa_des = desired_curvature(s)
                 meas.vx, meas.vy, meas.yaw_rate, meas.steering = vx, vy, yaw_rate, steering
                 meas.reference_curvature, meas.lookahead_offset = kappa_ref, eta_la
                 meas.lookahead_distance, meas.heading_error = lr + xi, dpsi
@@ -280,8 +238,8 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
                 if timing:
                     t3 = clock()
                     t_ctrl += t3 - t2
-                v_des = sample(v_prof, s)
-                v_ahead = sample(v_prof, s + (vx if vx > 1.0 else 1.0) * preview)
+                v_des = desired_speed(s)
+                v_ahead = desired_speed(s + (vx if vx > 1.0 else 1.0) * preview)
                 torque = speed_step(vx, v_des, v_ahead, period)
                 if uniform_mu:
                     mu = (mu0, mu0, mu0, mu0)

@@ -53,6 +53,11 @@ class FrictionMap:
                 mu = p.mu
         return mu
 
+    def min_across(self, s: float) -> float:
+        """The lowest μ anywhere across the road at ``s`` (what a speed profile must
+        respect there)."""
+        return min([self.mu] + [p.mu for p in self.patches if p.s_start <= s < p.s_end])
+
     @property
     def min_mu(self) -> float:
         return min([self.mu] + [p.mu for p in self.patches])

@@ -75,6 +75,27 @@ class Centreline:
             return np.interp(s, knots, values)
         return np.interp(s, self.s, values)
 
+    def sampler(self, values: np.ndarray):
+        """A function s ↦ ``values`` (one per sample) linearly interpolated, for one float
+        at a time: plain-float arithmetic, several times cheaper per call than np.interp,
+        for the control loop. It wraps on a closed loop and holds the ends of an open one."""
+        v, n, ds, closed = list(map(float, values)), self.size, self.spacing, self.closed
+
+        def at(s: float) -> float:
+            f = s / ds
+            i = int(f)
+            if closed:
+                i %= n
+                j = (i + 1) % n
+            else:
+                if i >= n - 1:
+                    return v[-1]
+                i = max(i, 0)
+                j = i + 1
+            return v[i] + (v[j] - v[i]) * (f - int(f))
+
+        return at
+
     def curvature_at(self, s: float | np.ndarray) -> np.ndarray:
         return self._interp(self.curvature, s)
 
