@@ -8,6 +8,7 @@ outputs are still written), 2 bad input, 130 interrupted.
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import sys
 import warnings
@@ -94,6 +95,12 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
     print(f"emrac-sim: warning: {message}", file=sys.stderr)
 
 
+# Commands that simulate live in their own modules, imported only when run, so that
+# `track` and errors stay quick.
+_COMMANDS = {"run": ("commands", "cmd_run"), "robustness": ("commands", "cmd_robustness"),
+             "compare": ("compare", "cmd_compare"), "bench": ("bench", "cmd_bench")}
+
+
 def _dispatch(args) -> int:
     if args.command is None:
         _parser().print_help()
@@ -102,23 +109,8 @@ def _dispatch(args) -> int:
         return _cmd_track(args)
     if args.command == "identify":
         return _cmd_identify(args)
-    if args.command == "run":
-        from .commands import cmd_run
-
-        return cmd_run(args)
-    if args.command == "robustness":
-        from .commands import cmd_robustness
-
-        return cmd_robustness(args)
-    if args.command == "compare":
-        from .compare import cmd_compare
-
-        return cmd_compare(args)
-    if args.command == "bench":
-        from .bench import cmd_bench
-
-        return cmd_bench(args)
-    raise AssertionError(args.command)
+    module, function = _COMMANDS[args.command]
+    return getattr(importlib.import_module(f"sim.{module}"), function)(args)
 
 
 def track_figures(spec: str) -> dict:

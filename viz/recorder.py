@@ -253,17 +253,13 @@ def record_runs(runs: list[RunView], path: Path | None = None, live: bool = Fals
         rec.save(str(path), default_blueprint=bp)
     if live:
         rec.connect_grpc(default_blueprint=bp)
-    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-    logged_tracks = {}
-    for run, base in zip(runs, bases, strict=True):
-        key = id(run.track)
-        if len(runs) == 1 or key not in logged_tracks:
-            track_base = base if len(runs) == 1 else f"cases/{run.name}/"
-            _log_track(rec, track_base, run.track)
-            logged_tracks[key] = track_base
-        if len(runs) > 1:
-            rec.log(f"{base}world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        colour = CASE_COLOURS[runs.index(run) % len(CASE_COLOURS)] if len(runs) > 1 else None
+    logged_tracks: set[int] = set()  # runs may share one track: mesh it once
+    for index, (run, base) in enumerate(zip(runs, bases, strict=True)):
+        rec.log(f"{base}world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        if id(run.track) not in logged_tracks:
+            _log_track(rec, base, run.track)
+            logged_tracks.add(id(run.track))
+        colour = CASE_COLOURS[index % len(CASE_COLOURS)] if len(runs) > 1 else None
         _log_run(rec, run, base, colour)
     rec.flush(timeout_sec=60.0 if live else 1e38)
     rec.disconnect()
