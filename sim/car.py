@@ -47,6 +47,7 @@ class CarGeometry:
     lr: float
     track_width: float
     wheel_radius: float
+    wheel_centre_z: float  # the wheel centres' height in the chassis frame at rest (m)
     steer_limit: float
 
     @property
@@ -100,6 +101,7 @@ class Car:
             lr=float(com[0] - rear[0]),
             track_width=float(np.linalg.norm(left - right)),
             wheel_radius=float(tyre.size[0]),
+            wheel_centre_z=float(front[2] - d.xpos[chassis][2]),
             steer_limit=float(min(abs(steer_range[0]), abs(steer_range[1]))),
         )
 

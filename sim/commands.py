@@ -23,8 +23,7 @@ def run_view(result: RunResult, name: str | None = None):
     exp = result.experiment
     g = exp.plant.car.geometry
     return RunView(name or exp.scenario.name, exp.track, result.trace.columns(),
-                   g.wheelbase, g.track_width, g.lf, g.lr, g.wheel_radius,
-                   exp.scenario["simulation.control_period"])
+                   g.wheelbase, g.track_width, g.lf, g.lr, g.wheel_radius, g.wheel_centre_z)
 
 
 def write_recording(path: Path | None, results: list[tuple[str, RunResult]],

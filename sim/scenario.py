@@ -373,6 +373,3 @@ def load_scenario(spec: str | None = None, overrides: list[str] | None = None) -
     _cross_checks(source, values)
     return Scenario(values, source, path.parent)
 
-
-def defaults() -> dict:
-    return _defaults(SCHEMA)

@@ -58,10 +58,6 @@ class FrictionMap:
         respect there)."""
         return min([self.mu] + [p.mu for p in self.patches if p.s_start <= s < p.s_end])
 
-    @property
-    def min_mu(self) -> float:
-        return min([self.mu] + [p.mu for p in self.patches])
-
 
 @dataclass(frozen=True)
 class TyreSettings:
@@ -80,7 +76,7 @@ class TyreModel:
         self.model, self.settings = model, settings
         self.pairs = np.array([model.pair(f"tyre_{w}_floor").id for w in WHEELS])
         self.gain = self._calibrate(model, data) if settings.mode == "scheduled" else None
-        self._mu = [None] * 4
+        self._mu: tuple | None = None  # the μ last written, to skip unchanged ticks
         if self.gain is not None:
             model.pair_solreffriction[self.pairs, 1] = 1.0
         # Contiguous pair ids: set all four time constants with one strided numpy write.
@@ -112,10 +108,8 @@ class TyreModel:
         m = self.model
         if self.gain is not None:
             np.multiply(self.gain, max(vx, SCHEDULE_MIN_SPEED), out=self._timeconst)
-        if mu[0] == self._mu[0] and mu[1] == self._mu[1] and mu[2] == self._mu[2] \
-                and mu[3] == self._mu[3]:
+        if mu == self._mu:
             return
         for k, pair in enumerate(self.pairs):
-            if mu[k] != self._mu[k]:
-                m.pair_friction[pair, 0] = m.pair_friction[pair, 1] = mu[k]
-                self._mu[k] = mu[k]
+            m.pair_friction[pair, 0] = m.pair_friction[pair, 1] = mu[k]
+        self._mu = tuple(mu)

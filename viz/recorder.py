@@ -33,7 +33,8 @@ CASE_COLOURS = [BLUE, RED, GREEN, ORANGE, PURPLE, GREY]
 @dataclass
 class RunView:
     """What the recorder needs of a run: its name, track, trace columns (dict of arrays),
-    the car's geometry and the control period."""
+    the car's geometry (the wheel centres' height in the car's frame, whose origin is
+    the CG)."""
 
     name: str
     track: tracks.Centreline
@@ -43,7 +44,7 @@ class RunView:
     lf: float
     lr: float
     wheel_radius: float
-    period: float
+    wheel_centre_z: float
 
 
 def quaternion_xyzw(yaw: np.ndarray, pitch: np.ndarray, roll: np.ndarray) -> np.ndarray:
@@ -130,7 +131,7 @@ def _log_run(rec: rr.RecordingStream, run: RunView, base: str,
                              ("wheel_rl", (-run.lr, half), zero),
                              ("wheel_rr", (-run.lr, -half), zero)):
         path = f"{base}world/car/{name}"
-        rec.log(path, rr.Transform3D(translation=[pos[0], pos[1], run.wheel_radius - 0.55]),
+        rec.log(path, rr.Transform3D(translation=[pos[0], pos[1], run.wheel_centre_z]),
                 static=True)
         rec.log(f"{path}/tyre", rr.Cylinders3D(lengths=[0.2], radii=[run.wheel_radius],
                                                rotation_axis_angles=[rr.RotationAxisAngle(
