@@ -175,20 +175,21 @@ class Scenario:
     def name(self) -> str:
         return self.values["name"]
 
+    def _resolve(self, path: str) -> Path:
+        """A relative path in the scenario: beside the scenario file when it is there,
+        otherwise from the working folder (where a ``--set`` path was typed)."""
+        p = Path(path)
+        if p.is_absolute() or not (self.base_dir / p).exists():
+            return p
+        return self.base_dir / p
+
     def track_spec(self) -> str:
         name = self["track.name"]
-        if name.endswith(".csv") and not Path(name).is_absolute():
-            candidate = self.base_dir / name
-            if candidate.exists():
-                return str(candidate)
-        return name
+        return str(self._resolve(name)) if name.endswith(".csv") else name
 
     def model_path(self) -> Path | None:
         path = self["vehicle.model"]
-        if not path:
-            return None
-        p = Path(path)
-        return p if p.is_absolute() else self.base_dir / p
+        return self._resolve(path) if path else None
 
 
 def _suggest(key: str, options) -> str:

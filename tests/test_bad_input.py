@@ -310,3 +310,12 @@ def test_fuzz_csv_loader_on_plausible_loops(tmp_path_factory, n, radius, noise, 
     except InputError:
         return
     assert np.all(np.isfinite(track.curvature)) and track.length > 0
+
+
+def test_a_relative_model_path_from_the_command_line_is_read_from_the_working_folder(
+        tmp_path, capsys, monkeypatch):
+    (tmp_path / "car.xml").write_text("<mujoco><worldbody><body></mujoco>")
+    monkeypatch.chdir(tmp_path)
+    err = _run_case(tmp_path, capsys, ["run", "--set", 'vehicle.model="car.xml"',
+                                       "--no-record"])
+    assert "car.xml: invalid MJCF" in err and "no such model file" not in err
