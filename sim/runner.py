@@ -8,9 +8,9 @@ the configured laps of a closed one, or early with a status that says why.
 
 from __future__ import annotations
 
-import gc
 import math
 import signal
+import struct
 import time
 from dataclasses import dataclass, field
 
@@ -19,6 +19,7 @@ import numpy as np
 
 import tracks
 from emrac import LookAhead, LookAheadPlanner, Measurement
+from emrac.interface import record_width
 from tracks import InputError, TrackProjector
 
 from .controllers import make_controller, vehicle_params
@@ -26,7 +27,7 @@ from .plant import Plant, PlantSettings
 from .progress import Progress
 from .scenario import Scenario
 from .scene import SceneSettings, SteeringSettings
-from .trace import Trace
+from .trace import SCALARS, Trace
 from .tyres import FrictionMap, FrictionPatch, TyreSettings
 
 STATUSES = ("finished", "left_road", "non_finite", "mujoco_warning", "stalled", "interrupted",
@@ -140,11 +141,12 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
     ticks = int(math.ceil(limit / period)) + 1
     if max_ticks is not None:
         ticks = min(ticks, max_ticks)
-    # Rows are appended as plain tuples and lists (tens of ns a tick) and become arrays at
-    # the end: assigning a numpy row costs about a microsecond each.
-    rows: list[tuple] = []
-    ctrl_rows: list[list[float]] = []
-    append_row, append_ctrl = rows.append, ctrl_rows.append
+    # Each tick's rows are packed as float64 bytes (0.15 µs; a numpy row assignment costs
+    # 0.6): keeping per-tick tuples of float objects instead cost about 3 µs a tick in
+    # allocation and cache misses.
+    scalar_rows, ctrl_rows = bytearray(), bytearray()
+    pack_scalars = struct.Struct(f"{len(SCALARS)}d").pack
+    pack_ctrl = struct.Struct(f"{record_width(controller.record_shapes())}d").pack
     needs_front = controller.needs_front_axle
 
     # Fast scalar lookups on the uniform grids.
@@ -189,10 +191,6 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
     isfinite, cos, sin = math.isfinite, math.cos, math.sin
     friction_at = exp.friction.at
     show_progress = prog.enabled
-    # The rows kept would make every cyclic-GC pass rescan a growing heap; the loop makes
-    # no reference cycles, so the collector pauses for the run.
-    gc_was_enabled = gc.isenabled()
-    gc.disable()
     try:
         with _Interrupt() as interrupt:
             while k < ticks:
@@ -248,11 +246,12 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
                           friction_at(s + lf, offset - half_track),
                           friction_at(s - lr, offset + half_track),
                           friction_at(s - lr, offset - half_track))
-                append_row((k * period, distance, px, py, pz, yaw, roll, pitch, vx, vy, yaw_rate,
-                          kappa_des, kappa_ref, yaw_rate / vx if vx > 0.5 else 0.0, steer_cmd,
-                          steering, cross_track, offset, dpsi, eta_la, v_des, lateral_accel,
-                          torque, mu[0], mu[1], mu[2], mu[3]))
-                append_ctrl(controller.record_row)
+                scalar_rows += pack_scalars(
+                    k * period, distance, px, py, pz, yaw, roll, pitch, vx, vy, yaw_rate,
+                    kappa_des, kappa_ref, yaw_rate / vx if vx > 0.5 else 0.0, steer_cmd,
+                    steering, cross_track, offset, dpsi, eta_la, v_des, lateral_accel, torque,
+                    mu[0], mu[1], mu[2], mu[3])
+                ctrl_rows += pack_ctrl(*controller.record_row)
                 k += 1
                 # End conditions, judged on this tick's state.
                 i = int(s / ds)
@@ -288,12 +287,10 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
                 if max_ticks is None:
                     status = "time_limit"  # simulation.time_limit passed before the finish
     finally:
-        if gc_was_enabled:
-            gc.enable()
         mujoco.set_mju_user_warning(None)
     wall = clock() - wall0
     prog.close()
-    trace = Trace.from_rows(rows, ctrl_rows, controller.record_shapes())
+    trace = Trace.from_buffers(scalar_rows, ctrl_rows, controller.record_shapes())
     trace.meta = {"scenario": sc.name, "track": track.name,
                   "controller": exp.controller_name, "control_period": period}
     if timers is not None:

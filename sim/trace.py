@@ -31,13 +31,14 @@ class Trace:
     meta: dict = field(default_factory=dict)
 
     @classmethod
-    def from_rows(cls, rows: list, controller_rows: list,
-                  shapes: dict[str, tuple[int, ...]]) -> Trace:
-        """A trace from per-tick scalar tuples and controller record rows."""
-        n = len(rows)
-        scalars = np.array(rows, dtype=np.float64).reshape(n, len(SCALARS))
-        ctrl = np.array(controller_rows, dtype=np.float64).reshape(n, record_width(shapes))
-        return cls(scalars, ctrl, dict(shapes), n)
+    def from_buffers(cls, scalars: bytes | bytearray, controller_rows: bytes | bytearray,
+                     shapes: dict[str, tuple[int, ...]]) -> Trace:
+        """A trace from packed float64 rows: ``len(SCALARS)`` scalars and the controller's
+        record row per tick, as the runner packs them."""
+        sc = np.frombuffer(scalars, dtype=np.float64).reshape(-1, len(SCALARS)).copy()
+        width = record_width(shapes)
+        ctrl = np.frombuffer(controller_rows, dtype=np.float64).reshape(len(sc), width).copy()
+        return cls(sc, ctrl, dict(shapes), len(sc))
 
     @property
     def controller(self) -> dict[str, np.ndarray]:
