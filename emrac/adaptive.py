@@ -84,8 +84,8 @@ class Emrac:
     """EMRAC steering controller behind the shared ``Controller`` interface.
 
     A tick works on plain Python floats: with five states, numpy's per-call overhead
-    would cost more than the arithmetic (one numpy interpolation of the packed design row
-    is the exception). The vectors are exposed as arrays for inspection.
+    would cost more than the arithmetic. The vectors are exposed as arrays for
+    inspection.
     """
 
     name = "emrac"
@@ -124,7 +124,8 @@ class Emrac:
             raise ValueError("the EMRAC schedule needs a uniform speed grid")
         self._inv_dv = 1.0 / self._dv
         self._last = len(sch.speeds) - 2
-        self._row = np.empty(self._table.shape[1])
+        # The same rows as lists of floats, for the tick's interpolation.
+        self._table_rows, self._slope_rows = self._table.tolist(), self._slopes.tolist()
         width = sch.table.shape[1]
         # Plain ints for the tick: K0 | KR0 | Ce | Φ (row-major) | Γ | bounds | KR bound.
         self._i_kr0, self._i_ce = sch.sl_KR0, sch.sl_Ce.start
@@ -162,17 +163,17 @@ class Emrac:
     def step(self, m: Measurement) -> float:
         g, T, n = self.gains, self.period, self.n
         vx = m.vx
-        # Scheduled design at this speed: one numpy interpolation, then plain floats.
+        # Scheduled design at this speed, in plain floats: the same operations as a numpy
+        # interpolation (so the same bits), and measured cheaper in the loop, where each
+        # numpy call meets caches that the physics step has just used.
         f = (vx - self._v0) * self._inv_dv
         i = int(f) if f > 0.0 else 0
         if i > self._last:
             i, w = self._last, self._dv
         else:
             w = (f - i) * self._dv if f > 0.0 else 0.0
-        row_np = self._row
-        np.multiply(self._slopes[i], w, out=row_np)
-        row_np += self._table[i]
-        row = row_np.tolist()
+        row = [a + w * b for a, b in zip(self._table_rows[i], self._slope_rows[i],
+                                         strict=True)]
         K0, Ce = row[:n], row[self._i_ce:self._i_ce + n]
         # 1. The controller's own path states over the last period (forward Euler).
         x = self._x

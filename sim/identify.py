@@ -97,8 +97,7 @@ def calibrate_tyres(plant: Plant, speed: float = 15.0, iterations: int = 2) -> N
     for _ in range(iterations):
         point = steady_circle(plant, speed, steer, duration=4.0)
         cf, cr, _ = single_track_fit(plant, [point])
-        tyres.gain[:2] *= cf / targets[0]
-        tyres.gain[2:] *= cr / targets[1]
+        tyres.scale_gains(cf / targets[0], cr / targets[1])
     mujoco.mj_resetData(plant.model, plant.data)
 
 

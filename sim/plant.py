@@ -75,8 +75,7 @@ class Plant:
         return v[0] * math.cos(yaw) + v[1] * math.sin(yaw)
 
     def _apply_drag(self) -> None:
-        v = self._qvel
-        vx, vy = v[0], v[1]
+        vx, vy = self._qvel[:2].tolist()  # plain floats: numpy scalar maths is slower
         speed = math.hypot(vx, vy)
         k = 0.5 * 1.2 * self.settings.drag_area * speed
         force = self._drag_force

@@ -82,6 +82,7 @@ class TyreModel:
         # Contiguous pair ids: set all four time constants with one strided numpy write.
         assert np.array_equal(self.pairs, np.arange(self.pairs[0], self.pairs[0] + 4))
         self._timeconst = model.pair_solreffriction[self.pairs[0]:self.pairs[0] + 4, 0]
+        self._gain = None if self.gain is None else self.gain.tolist()
 
     def _calibrate(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
         """k per wheel (s²/m) from the compiled car's own friction regularisers R, read at
@@ -104,10 +105,18 @@ class TyreModel:
                                    + [self.settings.cornering_stiffness_rear] * 2)
         return SOLVER_FACTOR * 2.0 / (dmax * regulariser * per_wheel)
 
+    def scale_gains(self, front: float, rear: float) -> None:
+        """Multiply the front and rear softness gains k (a calibration step)."""
+        self.gain[:2] *= front
+        self.gain[2:] *= rear
+        self._gain = self.gain.tolist()
+
     def update(self, vx: float, mu: tuple[float, float, float, float]) -> None:
         m = self.model
-        if self.gain is not None:
-            np.multiply(self.gain, max(vx, SCHEDULE_MIN_SPEED), out=self._timeconst)
+        if self._gain is not None:
+            # Four scalar writes: cheaper in the loop than one numpy ufunc call.
+            v, g, tc = max(vx, SCHEDULE_MIN_SPEED), self._gain, self._timeconst
+            tc[0], tc[1], tc[2], tc[3] = g[0] * v, g[1] * v, g[2] * v, g[3] * v
         if mu == self._mu:
             return
         for k, pair in enumerate(self.pairs):
