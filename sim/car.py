@@ -124,7 +124,9 @@ class Car:
         ax, ay, az = a[j], a[j + 1], a[j + 2]
         steer = 0.5 * (q[self._steer_q[0]] + q[self._steer_q[1]])
         s = self._spin_v
-        return VehicleState(  # positional, in field order: x, y, z, yaw, roll, pitch, ...
+        # In field order (x, y, z, yaw, roll, pitch, ...), built in C: the NamedTuple's own
+        # __new__ is Python code.
+        return tuple.__new__(VehicleState, (
             q[i], q[i + 1], q[i + 2],
             math.atan2(r10, r00),
             math.atan2(r21, r22),
@@ -135,7 +137,7 @@ class Car:
             steer,
             r01 * ax + r11 * ay + r21 * az,
             (v[s[0]], v[s[1]], v[s[2]], v[s[3]]),
-        )
+        ))
 
     # -- commands ------------------------------------------------------------------------
     def ackermann(self, steering: float) -> tuple[float, float]:

@@ -9,14 +9,15 @@ reproduces the smooth curve to well under a millimetre.
 
 from __future__ import annotations
 
-import math
+from math import cos, pi, sin, sqrt
 from typing import NamedTuple
 
 import numpy as np
 
-from .centreline import Centreline, wrap_angle
+from .centreline import Centreline
 
 _MAX_WALK = 400
+_PI, _TAU = pi, 2.0 * pi
 
 
 class Projection(NamedTuple):
@@ -46,19 +47,10 @@ class TrackProjector:
         self._length = centreline.length
 
     # -- helpers ------------------------------------------------------------------------
-    def _next(self, i: int) -> int:
-        return (i + 1) % self._n if self._closed else i + 1
-
     def _clamp(self, i: int) -> int:
         if self._closed:
             return i % self._n
         return 0 if i < 0 else (self._n - 2 if i > self._n - 2 else i)
-
-    def _can_step_back(self, i: int) -> bool:
-        return self._closed or i > 0
-
-    def _can_step_forward(self, i: int) -> bool:
-        return self._closed or i < self._n - 2
 
     def nearest_index(self, x: float, y: float, heading: float | None = None) -> int:
         """Global search for the sample nearest a point (used once, to start a walk).
@@ -75,21 +67,26 @@ class TrackProjector:
         return self._clamp(int(np.argmin(d2)))
 
     def _walk(self, x: float, y: float, i: int):
-        """Walk chords from ``i`` to the one whose span holds the foot of (x, y)."""
-        X, Y = self._x, self._y
+        """Walk chords from ``i`` to the one whose span holds the foot of (x, y).
+
+        Index steps are written out, as in ``lateral_offset_along``: these run every tick.
+        A closed track wraps; an open one never steps before 0 or past its last chord.
+        """
+        X, Y, n, closed = self._x, self._y, self._n, self._closed
+        last = n - 2  # where an open track's last chord starts
         moved = 0  # +1 forward, −1 back: a reversal means the point sits at a vertex
         for _ in range(_MAX_WALK):
-            j = self._next(i)
+            j = i + 1 if i + 1 < n else 0
             ax, ay = X[i], Y[i]
             dx, dy = X[j] - ax, Y[j] - ay
             h2 = dx * dx + dy * dy
             t = ((x - ax) * dx + (y - ay) * dy) / h2
-            if t < 0.0 and self._can_step_back(i) and moved <= 0:
-                i = self._clamp(i - 1)
+            if t < 0.0 and moved <= 0 and (closed or i > 0):
+                i = i - 1 if i > 0 else n - 1
                 moved = -1
                 continue
-            if t > 1.0 and self._can_step_forward(i) and moved >= 0:
-                i = self._clamp(i + 1)
+            if t > 1.0 and moved >= 0 and (closed or i < last):
+                i = j
                 moved = 1
                 continue
             return i, j, t, moved, ax, ay, dx, dy, h2
@@ -112,22 +109,23 @@ class TrackProjector:
         # turns linearly along the chord (one Newton step from the chord's foot: the error
         # left is of order (Δψ·d/h)² of the chord parameter).
         psi_i = self._heading[i]
-        turn = wrap_angle(self._heading[j] - psi_i)
+        turn = (self._heading[j] - psi_i + _PI) % _TAU - _PI  # wrap_angle, inlined
         rx, ry = x - ax, y - ay
         psi = psi_i + turn * t
-        cx, cy = math.cos(psi), math.sin(psi)
+        cx, cy = cos(psi), sin(psi)
         ex, ey = rx - t * dx, ry - t * dy
         t -= (ex * cx + ey * cy) / (-(dx * cx + dy * cy) + turn * (ey * cx - ex * cy))
         tc = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
         psi_path = psi_i + turn * t
         ex, ey = rx - t * dx, ry - t * dy
         kappa = self._kappa[i] + (self._kappa[j] - self._kappa[i]) * tc
-        offset = ey * math.cos(psi_path) - ex * math.sin(psi_path)
+        offset = ey * cos(psi_path) - ex * sin(psi_path)
         offset -= 0.5 * kappa * h2 * tc * (1.0 - tc)
-        s = self._s[i] + t * math.sqrt(h2)
+        s = self._s[i] + t * sqrt(h2)
         if self._closed:
             s %= self._length
-        return Projection(s, offset, wrap_angle(heading - psi_path), i)
+        # Built in C: the NamedTuple's own __new__ is Python code (0.1 µs against 0.23).
+        return tuple.__new__(Projection, (s, offset, (heading - psi_path + _PI) % _TAU - _PI, i))
 
     def lateral_offset_along(self, x: float, y: float, heading: float, hint: int
                              ) -> tuple[float, int]:
@@ -138,20 +136,20 @@ class TrackProjector:
         8855), and the chord index of the intersection is returned as the next hint. Past
         the end of an open track the last chord is extended.
         """
-        ex, ey = math.cos(heading), math.sin(heading)
-        X, Y = self._x, self._y
+        ex, ey = cos(heading), sin(heading)
+        X, Y, n, closed = self._x, self._y, self._n, self._closed
+        last = n - 2
         i = self._clamp(hint)
-
         g_i = (X[i] - x) * ex + (Y[i] - y) * ey  # how far ahead along the car's axis
         for _ in range(_MAX_WALK):
-            if g_i > 0.0 and self._can_step_back(i):
-                i = self._clamp(i - 1)
+            if g_i > 0.0 and (closed or i > 0):
+                i = i - 1 if i > 0 else n - 1
                 g_i = (X[i] - x) * ex + (Y[i] - y) * ey
                 continue
-            j = self._next(i)
+            j = i + 1 if i + 1 < n else 0
             g_j = (X[j] - x) * ex + (Y[j] - y) * ey
-            if g_j <= 0.0 and self._can_step_forward(i):
-                i, g_i = self._clamp(i + 1), g_j
+            if g_j <= 0.0 and (closed or i < last):
+                i, g_i = j, g_j
                 continue
             break
         else:
@@ -159,7 +157,7 @@ class TrackProjector:
             # far off): fall back to the distance along the path's normal.
             p = self.project(x, y, heading, hint)
             return -p.lateral_offset, p.index
-        j = self._next(i)
+        j = i + 1 if i + 1 < n else 0
         denom = g_j - g_i
         t = -g_i / denom if denom != 0.0 else 0.0
         ax, ay = X[i], Y[i]
