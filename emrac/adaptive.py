@@ -80,6 +80,9 @@ def _propagate(row: list, i_phi: int, i_gamma: int, xm: list, kappa: float, n: i
             for r in range(n)]
 
 
+LATTICE_STEP = 0.01  # m/s between the rows a controller tick looks up
+
+
 class Emrac:
     """EMRAC steering controller behind the shared ``Controller`` interface.
 
@@ -112,20 +115,26 @@ class Emrac:
         self.reset()
 
     def _prepare_tables(self) -> None:
-        """The schedule's packed rows extended with the gain bounds b|K0| and b|KR0|.
-        Bounds are interpolated from the grid's bounds (an upper envelope of b|K0(vx)|)."""
+        """The schedule's packed rows extended with the gain bounds b|K0| and b|KR0|
+        (interpolated from the grid's bounds: an upper envelope of b|K0(vx)|), then
+        interpolated linearly onto a lattice ``LATTICE_STEP`` apart: a tick takes the
+        nearest lattice row, a lookup rather than 47 interpolations (the row is then at
+        most half a step's speed off, which moves the closed-loop figures in their fifth
+        digit)."""
         sch, n, g = self.schedule, self.n, self.gains
+        speeds = sch.speeds
+        if not np.allclose(np.diff(speeds), speeds[1] - speeds[0]):
+            raise ValueError("the EMRAC schedule needs a uniform speed grid")
         bound = g.gain_bound * np.abs(sch.table[:, sch.sl_K0])
         kr_bound = g.gain_bound * np.abs(sch.table[:, sch.sl_KR0])
-        self._table = np.hstack([sch.table, bound, kr_bound[:, None]])
-        self._slopes = np.diff(self._table, axis=0) / np.diff(sch.speeds)[:, None]
-        self._v0, self._dv = float(sch.speeds[0]), float(sch.speeds[1] - sch.speeds[0])
-        if not np.allclose(np.diff(sch.speeds), self._dv):
-            raise ValueError("the EMRAC schedule needs a uniform speed grid")
-        self._inv_dv = 1.0 / self._dv
-        self._last = len(sch.speeds) - 2
-        # The same rows as lists of floats, for the tick's interpolation.
-        self._table_rows, self._slope_rows = self._table.tolist(), self._slopes.tolist()
+        table = np.hstack([sch.table, bound, kr_bound[:, None]])
+        steps = int(round((speeds[-1] - speeds[0]) / LATTICE_STEP))
+        lattice_speeds = speeds[0] + LATTICE_STEP * np.arange(steps + 1)
+        self._lattice = np.stack([np.interp(lattice_speeds, speeds, column)
+                                  for column in table.T], axis=1)
+        self._rows = self._lattice.tolist()  # plain floats for the tick
+        self._v0, self._inv_step = float(speeds[0]), 1.0 / LATTICE_STEP
+        self._last = steps
         width = sch.table.shape[1]
         # Plain ints for the tick: K0 | KR0 | Ce | Φ (row-major) | Γ | bounds | KR bound.
         self._i_kr0, self._i_ce = sch.sl_KR0, sch.sl_Ce.start
@@ -163,17 +172,7 @@ class Emrac:
     def step(self, m: Measurement) -> float:
         g, T, n = self.gains, self.period, self.n
         vx = m.vx
-        # Scheduled design at this speed, in plain floats: the same operations as a numpy
-        # interpolation (so the same bits), and measured cheaper in the loop, where each
-        # numpy call meets caches that the physics step has just used.
-        f = (vx - self._v0) * self._inv_dv
-        i = int(f) if f > 0.0 else 0
-        if i > self._last:
-            i, w = self._last, self._dv
-        else:
-            w = (f - i) * self._dv if f > 0.0 else 0.0
-        row = [a + w * b for a, b in zip(self._table_rows[i], self._slope_rows[i],
-                                         strict=True)]
+        row = self._rows[self._lattice_index(vx)]  # the scheduled design at this speed
         K0, Ce = row[:n], row[self._i_ce:self._i_ce + n]
         # 1. The controller's own path states over the last period (forward Euler).
         x = self._x
@@ -232,6 +231,12 @@ class Emrac:
                            self.delta_reference_gain]
         return u
 
+    def _lattice_index(self, vx: float) -> int:
+        """The nearest lattice row to ``vx`` (the ends hold beyond the grid)."""
+        f = (vx - self._v0) * self._inv_step + 0.5
+        i = int(f) if f > 0.0 else 0
+        return i if i < self._last else self._last
+
     def record_shapes(self) -> dict[str, tuple[int, ...]]:
         return dict(self._layout)
 
@@ -262,12 +267,11 @@ class Emrac:
 
     def bounds_along(self, vx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The element-wise bounds on ΔK (ticks × n) and ΔKR (ticks) at the speeds ``vx``:
-        the grid's b|K0|, b|KR0| interpolated, the same bounds the adaptation clamps to."""
-        speeds = self.schedule.speeds
-        v = np.clip(vx, speeds[0], speeds[-1])
-        cols = range(self._i_bound, self._i_bound + self.n)
-        upper = np.stack([np.interp(v, speeds, self._table[:, c]) for c in cols], axis=1)
-        return upper, np.interp(v, speeds, self._table[:, self._i_kr_bound])
+        the lattice rows a tick at each speed uses, so the same bounds the adaptation
+        clamps to."""
+        f = (np.asarray(vx, dtype=float) - self._v0) * self._inv_step + 0.5
+        rows = self._lattice[np.minimum(np.floor(np.maximum(f, 0.0)).astype(int), self._last)]
+        return rows[:, self._i_bound:self._i_bound + self.n], rows[:, self._i_kr_bound]
 
     def within_bounds_along(self, vx: np.ndarray, delta_K: np.ndarray, delta_KR: np.ndarray,
                             KN: np.ndarray) -> bool:

@@ -63,7 +63,7 @@ class DesignSchedule:
     """Designs tabulated on a speed grid, linearly interpolated in between (and held at
     the ends). Everything a controller tick needs is packed in one row per speed
     (K0 | KR0 | Ce | Φ row-major | Γ, sliced by the ``sl_*`` attributes), so a controller
-    interpolates once per tick."""
+    handles one row per tick."""
 
     def __init__(self, p: VehicleParams, period: float, weights: DesignWeights | None = None,
                  speeds: np.ndarray | None = None):

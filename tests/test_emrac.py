@@ -88,6 +88,31 @@ def test_schedule_interpolates_between_grid_designs():
     np.testing.assert_allclose(sch.at(100.0)["K0"], sch.at(40.0)["K0"])
 
 
+_LATTICE_CTRL = Emrac(NOMINAL)
+
+
+@given(vx=st.floats(0.0, 45.0))
+def test_a_tick_uses_the_schedule_at_the_nearest_lattice_speed(vx):
+    # At the first tick the reference model starts on the car (ye = 0) and nothing has
+    # adapted, so the gains used are the design row's K0 exactly.
+    ctrl, sch = _LATTICE_CTRL, _LATTICE_CTRL.schedule
+    ctrl.reset()
+    ctrl.step(emrac.Measurement(vx=vx, vy=0.1, yaw_rate=0.02))
+    held = min(max(vx, 2.0), 40.0)
+    nearest = 2.0 + emrac.adaptive.LATTICE_STEP * round((held - 2.0) / 0.01)
+    assert abs(nearest - held) <= 0.5 * emrac.adaptive.LATTICE_STEP + 1e-12
+    np.testing.assert_allclose(ctrl.K, sch.at(nearest)["K0"], rtol=1e-12, atol=1e-15)
+    # Against the interpolation at vx itself: within half a step of the steepest slope.
+    slope = np.abs(np.diff(sch.table[:, sch.sl_K0], axis=0) / 0.5).max(axis=0)
+    assert np.all(np.abs(ctrl.K - sch.at(vx)["K0"])
+                  <= 0.5 * emrac.adaptive.LATTICE_STEP * slope + 1e-12)
+    # The bounds a trace is checked against are the ones this tick clamped to.
+    upper, kr_bound = ctrl.bounds_along(np.array([vx]))
+    grid_bounds = ctrl.gains.gain_bound * np.abs(sch.table[:, :sch.sl_KR0 + 1])
+    expected = [np.interp(nearest, sch.speeds, column) for column in grid_bounds.T]
+    np.testing.assert_allclose([*upper[0], kr_bound[0]], expected, rtol=1e-12)
+
+
 @given(offset_ratio=st.floats(-0.05, 0.05), vx=st.floats(1, 40))
 def test_planner_matches_the_exact_circle(offset_ratio, vx):
     planner = planner_for(NOMINAL)
