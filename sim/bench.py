@@ -35,6 +35,11 @@ def _raw(exp: Experiment, ticks: int, nstep: int) -> float:
 
 
 def benchmark(scenario: str = "gaydon", ticks: int = 5000, repeats: int = 3) -> dict:
+    """Raw stepping, the closed loop, and the closed loop with recording, interleaved
+    ``repeats`` times after an untimed warm-up. Rates are medians over the repeats; the
+    ratios and the recording overhead are medians of the same quotients taken within each
+    repeat (measurements seconds apart share the machine's state, so these are steadier
+    than quotients of medians)."""
     if ticks < 1 or repeats < 1:
         raise InputError("bench", f"--ticks and --repeats must be ≥ 1, found {ticks}, "
                          f"{repeats}")
@@ -47,8 +52,9 @@ def benchmark(scenario: str = "gaydon", ticks: int = 5000, repeats: int = 3) -> 
     raw, closed, recorded = [], [], []
     parts: dict[str, list[float]] = {k: [] for k in ("projection", "planner", "controller",
                                                       "other")}
-    ran_ticks = ticks
     with tempfile.TemporaryDirectory() as tmp:
+        # Warm-up: the design schedule's cache and the recorder's first-use set-up.
+        write_recording(Path(tmp) / "warm-up.rrd", [(sc.name, run(exp, max_ticks=10))])
         for _ in range(repeats):
             t0 = time.perf_counter()
             result = run(exp, max_ticks=ticks)
@@ -72,20 +78,17 @@ def benchmark(scenario: str = "gaydon", ticks: int = 5000, repeats: int = 3) -> 
                 parts[key].append(1e6 * value / n)
     steps = ran_ticks * nstep
     med = statistics.median
-    raw_rate = steps / med(raw)
-    closed_rate = steps / med(closed)
-    rec_rate = steps / med(recorded)
     return {
         "scenario": sc.name,
         "timestep_s": dt,
         "physics_steps": steps,
-        "raw_steps_per_s": raw_rate,
-        "closed_loop_steps_per_s": closed_rate,
-        "closed_loop_recording_steps_per_s": rec_rate,
-        "ratio": closed_rate / raw_rate,
-        "ratio_recording": rec_rate / raw_rate,
+        "raw_steps_per_s": steps / med(raw),
+        "closed_loop_steps_per_s": steps / med(closed),
+        "closed_loop_recording_steps_per_s": steps / med(recorded),
+        "ratio": med(r / c for r, c in zip(raw, closed, strict=True)),
+        "ratio_recording": med(r / c for r, c in zip(raw, recorded, strict=True)),
         "real_time_factor": ran_ticks * sc["simulation.control_period"] / med(closed),
-        "recording_overhead": med(recorded) / med(closed) - 1.0,
+        "recording_overhead": med(r / c - 1.0 for r, c in zip(recorded, closed, strict=True)),
         "per_tick_us": {k: med(v) for k, v in parts.items()},
     }
 
