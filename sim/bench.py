@@ -99,7 +99,8 @@ def cmd_bench(args) -> int:
         print(json.dumps(result, indent=2))
         return 0
     print(f"scenario {result['scenario']}, timestep {result['timestep_s'] * 1e3:g} ms, "
-          f"{result['physics_steps']} physics steps, medians of {args.repeats} interleaved runs")
+          f"{result['physics_steps']} physics steps, medians of {args.repeats} interleaved "
+          "repeats (ratios: of each repeat's own quotients)")
     print(f"  raw mj_step                 {result['raw_steps_per_s']:10.0f} steps/s")
     print(f"  closed loop                 {result['closed_loop_steps_per_s']:10.0f} steps/s"
           f"   ratio {result['ratio']:.2f}   {result['real_time_factor']:.0f}× real time")
