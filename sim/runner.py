@@ -184,7 +184,7 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
     distance = 0.0
     # Bound methods and locals: the loop runs 100 times a simulated second, and attribute
     # lookups are a measurable share of its own cost.
-    read_state, project, offset_along = plant.car.state, projector.project, \
+    read_state, project, offset_along = plant.state, projector.project, \
         projector.lateral_offset_along
     lookahead, reference_curvature = planner.distance_ahead_of_cg, planner.curvature
     controller_step, speed_step, advance = controller.step, speed_ctrl.step, plant.advance
