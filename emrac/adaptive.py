@@ -61,23 +61,20 @@ def _record_layout(n: int) -> dict[str, tuple[int, ...]]:
             "phi": (), "u": (), "delta_K": (n,), "delta_KR": ()}
 
 
-def _propagate(row: list, i_phi: int, i_gamma: int, xm: list, kappa: float, n: int
-               ) -> list:
-    """xm ← Φ xm + Γ κref, with Φ (row-major) and Γ read from the packed design row.
+def _propagate(phi: list, gamma: list, xm: list, kappa: float, n: int) -> list:
+    """xm ← Φ xm + Γ κref, with Φ row-major.
 
     Written out for the five-state model: a 5×5 product in plain floats costs about a
     microsecond, a fifth of numpy's per-call overhead or of a generic loop over slices."""
     if n == 5:
         m0, m1, m2, m3, m4 = xm
-        p = row[i_phi:i_phi + 25]
-        g = row[i_gamma:i_gamma + 5]
+        p, g = phi, gamma
         return [p[0] * m0 + p[1] * m1 + p[2] * m2 + p[3] * m3 + p[4] * m4 + g[0] * kappa,
                 p[5] * m0 + p[6] * m1 + p[7] * m2 + p[8] * m3 + p[9] * m4 + g[1] * kappa,
                 p[10] * m0 + p[11] * m1 + p[12] * m2 + p[13] * m3 + p[14] * m4 + g[2] * kappa,
                 p[15] * m0 + p[16] * m1 + p[17] * m2 + p[18] * m3 + p[19] * m4 + g[3] * kappa,
                 p[20] * m0 + p[21] * m1 + p[22] * m2 + p[23] * m3 + p[24] * m4 + g[4] * kappa]
-    return [sum(map(mul, row[i_phi + r * n:i_phi + (r + 1) * n], xm)) + row[i_gamma + r] * kappa
-            for r in range(n)]
+    return [sum(map(mul, phi[r * n:(r + 1) * n], xm)) + gamma[r] * kappa for r in range(n)]
 
 
 LATTICE_STEP = 0.01  # m/s between the rows a controller tick looks up
@@ -132,14 +129,15 @@ class Emrac:
         lattice_speeds = speeds[0] + LATTICE_STEP * np.arange(steps + 1)
         self._lattice = np.stack([np.interp(lattice_speeds, speeds, column)
                                   for column in table.T], axis=1)
-        self._rows = self._lattice.tolist()  # plain floats for the tick
         self._v0, self._inv_step = float(speeds[0]), 1.0 / LATTICE_STEP
         self._last = steps
+        # Each lattice row split once into plain-float parts for the tick: K0, KR0, Ce,
+        # Φ (row-major), Γ, the ΔK bounds and the ΔKR bound.
         width = sch.table.shape[1]
-        # Plain ints for the tick: K0 | KR0 | Ce | Φ (row-major) | Γ | bounds | KR bound.
-        self._i_kr0, self._i_ce = sch.sl_KR0, sch.sl_Ce.start
-        self._i_phi, self._i_gamma = sch.sl_Phi.start, sch.sl_Gamma.start
         self._i_bound, self._i_kr_bound = width, width + n
+        phi, gamma = sch.sl_Phi, sch.sl_Gamma
+        self._rows = [(r[sch.sl_K0], r[sch.sl_KR0], r[sch.sl_Ce], r[phi], r[gamma],
+                       r[width:width + n], r[width + n]) for r in self._lattice.tolist()]
         T = self.period
         self._leak = 1.0 - T * g.leakage
         self._rate = T * g.alpha
@@ -172,8 +170,8 @@ class Emrac:
     def step(self, m: Measurement) -> float:
         g, T, n = self.gains, self.period, self.n
         vx = m.vx
-        row = self._rows[self._lattice_index(vx)]  # the scheduled design at this speed
-        K0, Ce = row[:n], row[self._i_ce:self._i_ce + n]
+        # The scheduled design at this speed.
+        K0, KR0, Ce, Phi, Gamma, bound, kr_bound = self._rows[self._lattice_index(vx)]
         # 1. The controller's own path states over the last period (forward Euler).
         x = self._x
         if self._started:
@@ -202,26 +200,25 @@ class Emrac:
         dk = self._dk
         if self.adapt and vx >= g.freeze_speed and not self.saturated:
             leak, c = self._leak, self._rate * ye
-            i_b = self._i_bound
             for k in range(n):
                 v = dk[k] * leak + c * x[k]
-                b = row[i_b + k]
+                b = bound[k]
                 dk[k] = b if v > b else (-b if v < -b else v)
             dkr = self.delta_reference_gain * leak + c * kappa
-            b = row[self._i_kr_bound]
+            b = kr_bound
             self.delta_reference_gain = b if dkr > b else (-b if dkr < -b else dkr)
             kn = self.switching_gain * self._switch_leak + self._switch_rate * abs(ye)
             kn_max = g.switching_gain_max
             self.switching_gain = 0.0 if kn < 0.0 else (kn_max if kn > kn_max else kn)
         by = self._beta * ye
         K = [k0 + d + by * xk for k0, d, xk in zip(K0, dk, x, strict=True)]
-        KR = row[self._i_kr0] + self.delta_reference_gain + by * kappa
+        KR = KR0 + self.delta_reference_gain + by * kappa
         phi = self.switching_gain * ye / (abs(ye) + g.switching_width)
         # 4. Output with amplitude and rate saturation.
         u = sum(map(mul, K, x)) + KR * kappa + phi
         u, self.saturated = saturate_steering(u, self.u, self._limit, self._max_step)
         # 5. Reference model, exact over the next period: xm ← Φ xm + Γ κref.
-        self._xm = _propagate(row, self._i_phi, self._i_gamma, xm, kappa, n)
+        self._xm = _propagate(Phi, Gamma, xm, kappa, n)
         self._K = K
         self.ye, self.reference_gain, self.switching, self.u = ye, KR, phi, u
         self.reference_curvature = kappa
