@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 from operator import mul, sub
 
 import numpy as np
@@ -80,6 +81,34 @@ def _propagate(phi: list, gamma: list, xm: list, kappa: float, n: int) -> list:
 LATTICE_STEP = 0.01  # m/s between the rows a controller tick looks up
 
 
+@lru_cache(maxsize=8)  # a lattice is ≈5 MB of floats
+def _lattice(sch: DesignSchedule, gain_bound: float) -> tuple[np.ndarray, list[tuple]]:
+    """The schedule's packed rows extended with the gain bounds b|K0| and b|KR0|
+    (interpolated from the grid's bounds: an upper envelope of b|K0(vx)|), then
+    interpolated linearly onto a lattice ``LATTICE_STEP`` apart: a tick takes the nearest
+    lattice row, a lookup rather than 47 interpolations (the row is then at most half a
+    step's speed off, which moves the closed-loop figures in their fifth digit).
+
+    Returns the lattice (rows × packed width, for vectorised checks) and each row split
+    into plain-float parts for the tick: K0, KR0, Ce, Φ (row-major), Γ, the ΔK bounds and
+    the ΔKR bound. Cached: several controllers of one run set share it, read-only."""
+    speeds, n = sch.speeds, sch.n
+    if not np.allclose(np.diff(speeds), speeds[1] - speeds[0]):
+        raise ValueError("the EMRAC schedule needs a uniform speed grid")
+    bound = gain_bound * np.abs(sch.table[:, sch.sl_K0])
+    kr_bound = gain_bound * np.abs(sch.table[:, sch.sl_KR0])
+    table = np.hstack([sch.table, bound, kr_bound[:, None]])
+    steps = int(round((speeds[-1] - speeds[0]) / LATTICE_STEP))
+    lattice_speeds = speeds[0] + LATTICE_STEP * np.arange(steps + 1)
+    lattice = np.stack([np.interp(lattice_speeds, speeds, column) for column in table.T],
+                       axis=1)
+    lattice.flags.writeable = False
+    w = sch.table.shape[1]
+    rows = [(r[sch.sl_K0], r[sch.sl_KR0], r[sch.sl_Ce], r[sch.sl_Phi], r[sch.sl_Gamma],
+             r[w:w + n], r[w + n]) for r in lattice.tolist()]
+    return lattice, rows
+
+
 class Emrac:
     """EMRAC steering controller behind the shared ``Controller`` interface.
 
@@ -112,32 +141,12 @@ class Emrac:
         self.reset()
 
     def _prepare_tables(self) -> None:
-        """The schedule's packed rows extended with the gain bounds b|K0| and b|KR0|
-        (interpolated from the grid's bounds: an upper envelope of b|K0(vx)|), then
-        interpolated linearly onto a lattice ``LATTICE_STEP`` apart: a tick takes the
-        nearest lattice row, a lookup rather than 47 interpolations (the row is then at
-        most half a step's speed off, which moves the closed-loop figures in their fifth
-        digit)."""
         sch, n, g = self.schedule, self.n, self.gains
-        speeds = sch.speeds
-        if not np.allclose(np.diff(speeds), speeds[1] - speeds[0]):
-            raise ValueError("the EMRAC schedule needs a uniform speed grid")
-        bound = g.gain_bound * np.abs(sch.table[:, sch.sl_K0])
-        kr_bound = g.gain_bound * np.abs(sch.table[:, sch.sl_KR0])
-        table = np.hstack([sch.table, bound, kr_bound[:, None]])
-        steps = int(round((speeds[-1] - speeds[0]) / LATTICE_STEP))
-        lattice_speeds = speeds[0] + LATTICE_STEP * np.arange(steps + 1)
-        self._lattice = np.stack([np.interp(lattice_speeds, speeds, column)
-                                  for column in table.T], axis=1)
-        self._v0, self._inv_step = float(speeds[0]), 1.0 / LATTICE_STEP
-        self._last = steps
-        # Each lattice row split once into plain-float parts for the tick: K0, KR0, Ce,
-        # Φ (row-major), Γ, the ΔK bounds and the ΔKR bound.
+        self._lattice, self._rows = _lattice(sch, g.gain_bound)
+        self._v0, self._inv_step = float(sch.speeds[0]), 1.0 / LATTICE_STEP
+        self._last = len(self._rows) - 1
         width = sch.table.shape[1]
         self._i_bound, self._i_kr_bound = width, width + n
-        phi, gamma = sch.sl_Phi, sch.sl_Gamma
-        self._rows = [(r[sch.sl_K0], r[sch.sl_KR0], r[sch.sl_Ce], r[phi], r[gamma],
-                       r[width:width + n], r[width + n]) for r in self._lattice.tolist()]
         T = self.period
         self._leak = 1.0 - T * g.leakage
         self._rate = T * g.alpha
