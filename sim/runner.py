@@ -159,8 +159,7 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
     preview = speed_ctrl.gains.preview
 
     stall_speed, stall_time = sc["simulation.stall_speed"], sc["simulation.stall_time"]
-    uniform_mu = not exp.friction.patches
-    mu0 = exp.friction.mu
+    uniform_mu = (exp.friction.mu,) * 4 if not exp.friction.patches else None
     half_track, lf, lr = 0.5 * geometry.track_width, geometry.lf, geometry.lr
 
     x0, y0, heading0 = exp.place_at_start()
@@ -196,7 +195,7 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
             while k < ticks:
                 (px, py, pz, yaw, roll, pitch, vx, vy, yaw_rate, steering, lateral_accel,
                  _) = read_state()
-                if not (isfinite(px) and isfinite(py) and isfinite(vx) and isfinite(yaw_rate)):
+                if not isfinite(px + py + vx + yaw_rate):  # any inf or nan makes the sum one
                     status = "non_finite"
                     break
                 if timing:
@@ -240,7 +239,7 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
                 v_ahead = desired_speed(s + (vx if vx > 1.0 else 1.0) * preview)
                 torque = speed_step(vx, v_des, v_ahead, period)
                 if uniform_mu:
-                    mu = (mu0, mu0, mu0, mu0)
+                    mu = uniform_mu
                 else:
                     mu = (friction_at(s + lf, offset + half_track),
                           friction_at(s + lf, offset - half_track),
