@@ -34,11 +34,15 @@ class LookAhead:
 class LookAheadPlanner:
     def __init__(self, lookahead: LookAhead, lr: float, max_curvature: float):
         self.lookahead, self.lr, self.max_curvature = lookahead, lr, max_curvature
+        # Plain attributes and comparisons for the tick (each min/max call costs more).
+        self._time, self._minimum = lookahead.time, lookahead.minimum
+        self._maximum = lookahead.maximum
 
     def distance_ahead_of_cg(self, vx: float) -> float:
         """ξla (m)."""
-        la = self.lookahead
-        return min(max(la.time * abs(vx), la.minimum), la.maximum)
+        xi = self._time * abs(vx)
+        return self._minimum if xi < self._minimum else (self._maximum if xi > self._maximum
+                                                         else xi)
 
     def lookahead_distance(self, vx: float) -> float:
         """dla = lr + ξla (m)."""
@@ -56,4 +60,4 @@ class LookAheadPlanner:
         else:
             kappa = 2.0 * lookahead_offset / (d * d)
         limit = self.max_curvature
-        return min(max(kappa, -limit), limit)
+        return -limit if kappa < -limit else (limit if kappa > limit else kappa)

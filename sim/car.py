@@ -72,6 +72,7 @@ class Car:
         self._qpos_view, self._qvel_view = data.qpos, data.qvel
         self._qacc_view, self._ctrl = data.qacc, data.ctrl
         self.geometry = self._measure_geometry()
+        self._wheelbase, self._half_track = self.geometry.wheelbase, 0.5 * self.geometry.track_width
 
     def _measure_geometry(self) -> CarGeometry:
         m = self.model
@@ -142,11 +143,10 @@ class Car:
     # -- commands ------------------------------------------------------------------------
     def ackermann(self, steering: float) -> tuple[float, float]:
         """Left and right road-wheel angles for a centre road-wheel angle δ (Ackermann)."""
-        g = self.geometry
         t = math.tan(steering)
-        half = 0.5 * g.track_width
-        left = math.atan(g.wheelbase * t / (g.wheelbase - half * t))
-        right = math.atan(g.wheelbase * t / (g.wheelbase + half * t))
+        wheelbase, half = self._wheelbase, self._half_track
+        left = math.atan(wheelbase * t / (wheelbase - half * t))
+        right = math.atan(wheelbase * t / (wheelbase + half * t))
         return left, right
 
     def set_steering(self, steering: float) -> None:

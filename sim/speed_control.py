@@ -27,6 +27,9 @@ class SpeedController:
         self.rolling_torque, self.drag_area = rolling_torque, drag_area
         self.gains = gains or SpeedControlGains()
         self.integral = 0.0
+        # Products of constants, grouped as the formulas below evaluate them (same bits).
+        self._drag_factor = 0.5 * AIR_DENSITY * drag_area
+        self._mass_radius = mass * wheel_radius
 
     def reset(self) -> None:
         self.integral = 0.0
@@ -37,10 +40,11 @@ class SpeedController:
         error = desired - speed
         accel_ff = (desired_ahead - desired) / g.preview
         demand = accel_ff + g.kp * error + g.ki * self.integral
-        resist = self.rolling_torque + 0.5 * AIR_DENSITY * self.drag_area * speed * speed \
-            * self.radius
-        torque = self.mass * self.radius * demand + resist
-        limited = max(-g.torque_limit, min(g.torque_limit, torque))
+        # rolling + ½ρ·CdA·v²·r, and m·r·a + resistance
+        resist = self.rolling_torque + self._drag_factor * speed * speed * self.radius
+        torque = self._mass_radius * demand + resist
+        limit = g.torque_limit
+        limited = -limit if torque < -limit else (limit if torque > limit else torque)
         if limited == torque:  # anti-windup: integrate only while unsaturated
             self.integral += error * dt
         return limited
