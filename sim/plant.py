@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import mujoco
@@ -32,6 +33,8 @@ class Plant:
         self.settings = settings
         self.model, self.data = build_scene(track, settings.scene)
         self.car = Car(self.model, self.data)
+        # The car's state reader itself, not a method wrapping it: one call less a tick.
+        self.state: Callable[[], VehicleState] = self.car.state
         self.tyres = TyreModel(self.model, self.data, settings.tyres)
         self._chassis = self.model.body("chassis").id
         self._drag_force = self.data.xfrc_applied[self._chassis]  # views into MjData
@@ -54,9 +57,6 @@ class Plant:
 
     def place(self, x: float, y: float, yaw: float, speed: float) -> None:
         self.car.place(x, y, yaw, speed)
-
-    def state(self) -> VehicleState:
-        return self.car.state()
 
     def advance(self, steering: float, torque: float, mu: tuple[float, float, float, float],
                 nstep: int, vx: float | None = None) -> None:
