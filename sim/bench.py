@@ -37,9 +37,15 @@ def _raw(exp: Experiment, ticks: int, nstep: int) -> float:
 def benchmark(scenario: str = "gaydon", ticks: int = 5000, repeats: int = 3) -> dict:
     """Raw stepping, the closed loop, and the closed loop with recording, interleaved
     ``repeats`` times after an untimed warm-up. Rates are medians over the repeats; the
-    ratios and the recording overhead are medians of the same quotients taken within each
-    repeat (measurements seconds apart share the machine's state, so these are steadier
-    than quotients of medians)."""
+    ratios are medians of the same quotients taken within each repeat (measurements
+    seconds apart share the machine's state, so these are steadier than quotients of
+    medians).
+
+    The recording overhead is the time spent writing the recording over the loop time of
+    the same run: the loop itself does not know whether it is recorded (every run keeps
+    its trace), so that write is all that recording adds. Comparing two separate runs
+    instead measured mostly the machine's noise (−18 % to +39 % on one busy afternoon, for
+    a write that costs 4–5 %)."""
     if ticks < 1 or repeats < 1:
         raise InputError("bench", f"--ticks and --repeats must be ≥ 1, found {ticks}, "
                          f"{repeats}")
@@ -50,6 +56,7 @@ def benchmark(scenario: str = "gaydon", ticks: int = 5000, repeats: int = 3) -> 
     dt = sc["simulation.timestep"]
     nstep = int(round(sc["simulation.control_period"] / dt))
     raw, closed, recorded = [], [], []
+    writes = []  # the recording's write time over the same repeat's loop time
     parts: dict[str, list[float]] = {k: [] for k in ("projection", "planner", "controller",
                                                       "other")}
     with tempfile.TemporaryDirectory() as tmp:
@@ -63,8 +70,10 @@ def benchmark(scenario: str = "gaydon", ticks: int = 5000, repeats: int = 3) -> 
             raw.append(_raw(exp, ran_ticks, nstep))
             t0 = time.perf_counter()
             result = run(exp, max_ticks=ticks)
+            t1 = time.perf_counter()
             write_recording(Path(tmp) / "bench.rrd", [(sc.name, result)])
             recorded.append(time.perf_counter() - t0)
+            writes.append((time.perf_counter() - t1) / (t1 - t0))
             timers: dict = {}  # a separate, instrumented run for the per-tick parts
             run(exp, max_ticks=ticks, timers=timers)
             # Per tick, in the instrumented run: the project's parts and the rest of its
@@ -88,7 +97,7 @@ def benchmark(scenario: str = "gaydon", ticks: int = 5000, repeats: int = 3) -> 
         "ratio": med(r / c for r, c in zip(raw, closed, strict=True)),
         "ratio_recording": med(r / c for r, c in zip(raw, recorded, strict=True)),
         "real_time_factor": ran_ticks * sc["simulation.control_period"] / med(closed),
-        "recording_overhead": med(r / c - 1.0 for r, c in zip(recorded, closed, strict=True)),
+        "recording_overhead": med(writes),
         "per_tick_us": {k: med(v) for k, v in parts.items()},
     }
 

@@ -22,8 +22,7 @@ def test_bench_smoke():
     assert result["scenario"] == "gaydon" and result["physics_steps"] == 250
     for key in ("raw_steps_per_s", "closed_loop_steps_per_s",
                 "closed_loop_recording_steps_per_s", "ratio", "ratio_recording",
-                "real_time_factor"):
+                "real_time_factor", "recording_overhead"):
         assert math.isfinite(result[key]) and result[key] > 0, key
-    assert math.isfinite(result["recording_overhead"])
     for value in result["per_tick_us"].values():
         assert math.isfinite(value) and value > 0
