@@ -66,10 +66,13 @@ def _parser() -> argparse.ArgumentParser:
     i.add_argument("--json", action="store_true")
 
     b = sub.add_parser("bench", help="closed-loop speed against raw mj_step, one process")
-    b.add_argument("--scenario", default="gaydon")
-    b.add_argument("--ticks", type=int, default=5000)
-    b.add_argument("--repeats", type=int, default=3)
-    b.add_argument("--json", action="store_true")
+    b.add_argument("--scenario", default="gaydon", help="name or FILE.toml (default gaydon)")
+    b.add_argument("--ticks", type=int, default=5000,
+                   help="control ticks per run (default 5000; 24275 is a whole Gaydon run)")
+    b.add_argument("--repeats", type=int, default=3,
+                   help="interleaved repeats, medians reported (default 3; noisy machines "
+                        "want more)")
+    b.add_argument("--json", action="store_true", help="print the figures as JSON")
     return p
 
 
