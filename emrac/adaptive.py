@@ -82,16 +82,17 @@ LATTICE_STEP = 0.01  # m/s between the rows a controller tick looks up
 
 
 @lru_cache(maxsize=8)  # a lattice is ≈5 MB of floats
-def _lattice(sch: DesignSchedule, gain_bound: float) -> tuple[np.ndarray, list[tuple]]:
+def _lattice(sch: DesignSchedule, gain_bound: float) -> tuple[list[tuple], np.ndarray]:
     """The schedule's packed rows extended with the gain bounds b|K0| and b|KR0|
     (interpolated from the grid's bounds: an upper envelope of b|K0(vx)|), then
     interpolated linearly onto a lattice ``LATTICE_STEP`` apart: a tick takes the nearest
     lattice row, a lookup rather than 47 interpolations (the row is then at most half a
     step's speed off, which moves the closed-loop figures in their fifth digit).
 
-    Returns the lattice (rows × packed width, for vectorised checks) and each row split
-    into plain-float parts for the tick: K0, KR0, Ce, Φ (row-major), Γ, the ΔK bounds and
-    the ΔKR bound. Cached: several controllers of one run set share it, read-only."""
+    Returns each row split into plain-float parts for the tick (K0, KR0, Ce, Φ row-major,
+    Γ, the ΔK bounds and the ΔKR bound), and the bound columns as an array (rows × n + 1)
+    for checking a whole trace. Cached: several controllers of one run set share it,
+    read-only."""
     speeds, n = sch.speeds, sch.n
     if not np.allclose(np.diff(speeds), speeds[1] - speeds[0]):
         raise ValueError("the EMRAC schedule needs a uniform speed grid")
@@ -102,11 +103,12 @@ def _lattice(sch: DesignSchedule, gain_bound: float) -> tuple[np.ndarray, list[t
     lattice_speeds = speeds[0] + LATTICE_STEP * np.arange(steps + 1)
     lattice = np.stack([np.interp(lattice_speeds, speeds, column) for column in table.T],
                        axis=1)
-    lattice.flags.writeable = False
     w = sch.table.shape[1]
     rows = [(r[sch.sl_K0], r[sch.sl_KR0], r[sch.sl_Ce], r[sch.sl_Phi], r[sch.sl_Gamma],
              r[w:w + n], r[w + n]) for r in lattice.tolist()]
-    return lattice, rows
+    bounds = lattice[:, w:].copy()
+    bounds.flags.writeable = False
+    return rows, bounds
 
 
 class Emrac:
@@ -141,12 +143,10 @@ class Emrac:
         self.reset()
 
     def _prepare_tables(self) -> None:
-        sch, n, g = self.schedule, self.n, self.gains
-        self._lattice, self._rows = _lattice(sch, g.gain_bound)
+        sch, g = self.schedule, self.gains
+        self._rows, self._bounds = _lattice(sch, g.gain_bound)
         self._v0, self._inv_step = float(sch.speeds[0]), 1.0 / LATTICE_STEP
         self._last = len(self._rows) - 1
-        width = sch.table.shape[1]
-        self._i_bound, self._i_kr_bound = width, width + n
         T = self.period
         self._leak = 1.0 - T * g.leakage
         self._rate = T * g.alpha
@@ -273,11 +273,11 @@ class Emrac:
 
     def bounds_along(self, vx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The element-wise bounds on ΔK (ticks × n) and ΔKR (ticks) at the speeds ``vx``:
-        the lattice rows a tick at each speed uses, so the same bounds the adaptation
-        clamps to."""
-        f = (np.asarray(vx, dtype=float) - self._v0) * self._inv_step + 0.5
-        rows = self._lattice[np.minimum(np.floor(np.maximum(f, 0.0)).astype(int), self._last)]
-        return rows[:, self._i_bound:self._i_bound + self.n], rows[:, self._i_kr_bound]
+        the lattice rows a tick at each speed uses (the same lookup), so the same bounds
+        the adaptation clamps to."""
+        index = self._lattice_index
+        rows = self._bounds[[index(v) for v in np.asarray(vx, dtype=float).ravel().tolist()]]
+        return rows[:, :self.n], rows[:, self.n]
 
     def within_bounds_along(self, vx: np.ndarray, delta_K: np.ndarray, delta_KR: np.ndarray,
                             KN: np.ndarray) -> bool:
