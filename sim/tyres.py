@@ -75,14 +75,15 @@ class TyreModel:
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, settings: TyreSettings):
         self.model, self.settings = model, settings
         self.pairs = np.array([model.pair(f"tyre_{w}_floor").id for w in WHEELS])
-        self.gain = self._calibrate(model, data) if settings.mode == "scheduled" else None
+        # k per wheel (fl, fr, rl, rr), plain floats for the tick's four writes.
+        self.gain: list[float] | None = (self._calibrate(model, data).tolist()
+                                         if settings.mode == "scheduled" else None)
         self._mu: tuple | None = None  # the μ last written, to skip unchanged ticks
         if self.gain is not None:
             model.pair_solreffriction[self.pairs, 1] = 1.0
-        # Contiguous pair ids: set all four time constants with one strided numpy write.
+        # Contiguous pair ids: one strided view holds all four time constants.
         assert np.array_equal(self.pairs, np.arange(self.pairs[0], self.pairs[0] + 4))
         self._timeconst = model.pair_solreffriction[self.pairs[0]:self.pairs[0] + 4, 0]
-        self._gain = None if self.gain is None else self.gain.tolist()
 
     def _calibrate(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
         """k per wheel (s²/m) from the compiled car's own friction regularisers R, read at
@@ -107,15 +108,14 @@ class TyreModel:
 
     def scale_gains(self, front: float, rear: float) -> None:
         """Multiply the front and rear softness gains k (a calibration step)."""
-        self.gain[:2] *= front
-        self.gain[2:] *= rear
-        self._gain = self.gain.tolist()
+        fl, fr, rl, rr = self.gain
+        self.gain = [fl * front, fr * front, rl * rear, rr * rear]
 
     def update(self, vx: float, mu: tuple[float, float, float, float]) -> None:
         m = self.model
-        if self._gain is not None:
+        if self.gain is not None:
             # Four scalar writes: cheaper in the loop than one numpy ufunc call.
-            v, g, tc = max(vx, SCHEDULE_MIN_SPEED), self._gain, self._timeconst
+            v, g, tc = max(vx, SCHEDULE_MIN_SPEED), self.gain, self._timeconst
             tc[0], tc[1], tc[2], tc[3] = g[0] * v, g[1] * v, g[2] * v, g[3] * v
         if mu == self._mu:
             return
