@@ -12,7 +12,7 @@ import tracks
 
 from .car import Car, VehicleState
 from .scene import SceneSettings, build_scene
-from .speed_control import SpeedController
+from .speed_control import AIR_DENSITY, SpeedController
 from .tyres import TyreModel, TyreSettings
 
 DRAG_AREA = 0.7  # Cd·A (m²) of a mid-size saloon
@@ -39,6 +39,7 @@ class Plant:
         self._chassis = self.model.body("chassis").id
         self._drag_force = self.data.xfrc_applied[self._chassis]  # views into MjData
         self._qvel = self.data.qvel
+        self._drag_factor = 0.5 * AIR_DENSITY * settings.drag_area  # ½ρ·CdA
         self.timestep = settings.scene.timestep
         if settings.tyres.mode == "scheduled":
             from .identify import calibrate_tyres  # needs the plant: import here
@@ -77,6 +78,6 @@ class Plant:
     def _apply_drag(self) -> None:
         vx, vy = self._qvel[:2].tolist()  # plain floats: numpy scalar maths is slower
         speed = math.hypot(vx, vy)
-        k = 0.5 * 1.2 * self.settings.drag_area * speed
+        k = self._drag_factor * speed
         force = self._drag_force
         force[0], force[1] = -k * vx, -k * vy
