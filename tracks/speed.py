@@ -33,10 +33,6 @@ class SpeedLimits:
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"speed limit {name} must be positive, got {value}")
 
-    @property
-    def effective_lateral_accel(self) -> float:
-        return min(self.lateral_accel, self.friction_fraction * self.friction * GRAVITY)
-
 
 @dataclass(frozen=True, eq=False)
 class SpeedProfile:
@@ -68,13 +64,12 @@ def speed_profile(track: Centreline, limits: SpeedLimits | None = None,
     """vlim(s) = min(vmax, √(alat/|κ|)), then a forward pass limiting acceleration and a
     backward pass limiting braking (v² changes by at most 2 a Δs). A closed loop is
     swept three times so that the profile is periodic; an open one starts at ``v_start``.
-    ``friction`` (one μ per sample) caps alat locally at ``friction_fraction``·μ·g.
+    alat is capped at ``friction_fraction``·μ·g, with μ the limits' ``friction`` or, where
+    given, ``friction`` (one μ per sample).
     """
     limits = limits or SpeedLimits()
-    alat = limits.effective_lateral_accel
-    if friction is not None:
-        alat = np.minimum(limits.lateral_accel,
-                          limits.friction_fraction * np.asarray(friction) * GRAVITY)
+    mu = limits.friction if friction is None else np.asarray(friction)
+    alat = np.minimum(limits.lateral_accel, limits.friction_fraction * mu * GRAVITY)
     kappa = np.abs(track.curvature)
     vlim = np.minimum(limits.v_max, np.sqrt(alat / np.maximum(kappa, 1e-12)))
     n = track.size
