@@ -191,3 +191,9 @@ def exit_code(status: str) -> int:
     if status == "interrupted":
         return EXIT_INTERRUPTED
     return EXIT_EARLY
+
+
+def exit_code_of(statuses) -> int:
+    """One exit code for several runs: interrupted if any was, else the worst."""
+    codes = {exit_code(s) for s in statuses}
+    return EXIT_INTERRUPTED if EXIT_INTERRUPTED in codes else max(codes, default=EXIT_OK)

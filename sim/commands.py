@@ -9,7 +9,7 @@ import numpy as np
 
 from tracks import InputError
 
-from .cli import ROBUSTNESS_CASES, exit_code
+from .cli import ROBUSTNESS_CASES, exit_code, exit_code_of
 from .metrics import compute_metrics
 from .output import atomic_write, check_writable, write_json
 from .progress import progress_wanted
@@ -145,8 +145,5 @@ def cmd_robustness(args) -> int:
     elif not args.quiet:
         print_summary(rows)
         print(f"largest |δf difference| from the nominal run: {diff:.5f} rad")
-    statuses = [r.status for r in results]
-    if "interrupted" in statuses:
-        return exit_code("interrupted")
-    return max(exit_code(s) for s in statuses)
+    return exit_code_of(r.status for r in results)
 

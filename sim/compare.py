@@ -9,6 +9,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 
 from tracks import InputError
 
+from .cli import exit_code_of
 from .commands import check_live, print_summary, write_recording
 from .metrics import compute_metrics
 from .output import check_writable
@@ -67,7 +68,4 @@ def cmd_compare(args) -> int:
         print(json.dumps({"rows": rows}, indent=2))
     elif not args.quiet:
         print_summary(rows, TABLE)
-    statuses = {r["status"] for r in rows}
-    if "interrupted" in statuses:
-        return 130
-    return 0 if statuses == {"finished"} else 1
+    return exit_code_of(r["status"] for r in rows)
