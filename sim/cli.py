@@ -14,7 +14,7 @@ import sys
 import warnings
 from pathlib import Path
 
-from tracks import InputError, InputWarning
+from tracks import GRAVITY, InputError, InputWarning
 
 EXIT_OK, EXIT_EARLY, EXIT_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 ROBUSTNESS_CASES = ("gaydon-no-actuator", "gaydon", "gaydon-slow-actuator")
@@ -176,7 +176,7 @@ def _cmd_identify(args) -> int:
           f"Cr {result['target_cornering_stiffness_rear_n_per_rad'] / 1e3:.0f} kN/rad")
     for item in result["friction_limit"]:
         print(f"  μ {item['mu']:.1f}: peak lateral accel {item['lateral_accel_max_mps2']:.2f} "
-              f"m/s² (μ·g = {item['mu'] * 9.81:.2f})")
+              f"m/s² (μ·g = {item['mu'] * GRAVITY:.2f})")
     print(f"  steering: delay {result['steering_delay_configured_s'] * 1e3:.0f} ms configured, "
           f"dead time {result['steering_dead_time_s'] * 1e3:.0f} ms, 63 % at "
           f"{result['steering_t63_s'] * 1e3:.0f} ms")

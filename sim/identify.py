@@ -14,11 +14,12 @@ from dataclasses import dataclass, replace
 import mujoco
 import numpy as np
 
+from tracks import GRAVITY
+
 from .plant import Plant, PlantSettings
 from .scene import SceneSettings, SteeringSettings
 from .tyres import TyreSettings
 
-GRAVITY = 9.81
 CONTROL_PERIOD = 0.01
 
 

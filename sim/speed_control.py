@@ -5,7 +5,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-GRAVITY = 9.81
 AIR_DENSITY = 1.2
 
 

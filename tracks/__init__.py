@@ -14,10 +14,10 @@ from .loaders import load_tumftm_csv, self_intersection
 from .mesh import MeshPart, RoadMesh, road_mesh, triangle_areas
 from .projection import Projection, TrackProjector
 from .segments import Layout, Segment, arc, clothoid, corner, gaydon_layout, straight
-from .speed import SpeedLimits, SpeedProfile, speed_profile
+from .speed import GRAVITY, SpeedLimits, SpeedProfile, speed_profile
 
 __all__ = [
-    "Centreline", "InputError", "InputWarning", "Layout", "MeshPart", "Projection",
+    "GRAVITY", "Centreline", "InputError", "InputWarning", "Layout", "MeshPart", "Projection",
     "RoadMesh", "Segment", "SpeedLimits", "SpeedProfile", "TrackProjector", "arc",
     "builtin_tracks", "clothoid", "corner", "data_path", "gaydon", "gaydon_layout",
     "load_track", "load_tumftm_csv", "road_mesh", "self_intersection", "speed_profile",

@@ -9,7 +9,7 @@ import numpy as np
 
 from .centreline import Centreline
 
-GRAVITY = 9.81
+GRAVITY = 9.81  # m/s²
 
 
 @dataclass(frozen=True)
