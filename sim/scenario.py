@@ -17,6 +17,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from emrac import ACTUATOR_MODELS
 from tracks import InputError
 
 CONTROLLERS = ("emrac", "lqr", "pure-pursuit", "stanley")
@@ -108,7 +109,7 @@ SCHEMA: dict[str, Any] = {
         "lr": _pos(1.6, "m", 20.0),
         "cornering_stiffness_front": _pos(140e3, "N/rad", 1e7),
         "cornering_stiffness_rear": _pos(140e3, "N/rad", 1e7),
-        "actuator_model": Field("str", "lag", choices=("lag", "pade", "none")),
+        "actuator_model": Field("str", "lag", choices=ACTUATOR_MODELS),
         "actuator_time_constant": Field("float", 0.1, 0.0, 1.0, unit="s"),
         "steer_limit": Field("float", 0.5, 0.0, 1.5, lo_open=True, unit="rad"),
         "steer_rate_limit": _pos(1.0, "rad/s", 100.0),
