@@ -62,8 +62,8 @@ def benchmark(scenario: str = "gaydon", ticks: int = 5000, repeats: int = 3,
         rival = Experiment.build(load_scenario(scenario, [f'tyres.mode="{against}"']))
         run(rival, max_ticks=10)
     against_closed: list[float] = []
-    dt = sc["simulation.timestep"]
-    nstep = int(round(sc["simulation.control_period"] / dt))
+    dt = sc.settings.simulation.timestep
+    nstep = sc.settings.simulation.steps_per_tick
     raw, closed, recorded = [], [], []
     writes = []  # the recording's write time over the same repeat's loop time
     parts: dict[str, list[float]] = {k: [] for k in ("projection", "planner", "controller",
@@ -109,7 +109,7 @@ def benchmark(scenario: str = "gaydon", ticks: int = 5000, repeats: int = 3,
                      med(a / c for a, c in zip(against_closed, per_tick, strict=True))}
     return {
         "scenario": sc.name,
-        "tyre": sc["tyres.mode"],
+        "tyre": sc.settings.scene.tyres.mode,
         "timestep_s": dt,
         "physics_steps": steps,
         "raw_steps_per_s": steps / med(raw),
@@ -117,7 +117,7 @@ def benchmark(scenario: str = "gaydon", ticks: int = 5000, repeats: int = 3,
         "closed_loop_recording_steps_per_s": steps / med(recorded),
         "ratio": med(r / c for r, c in zip(raw, closed, strict=True)),
         "ratio_recording": med(r / c for r, c in zip(raw, recorded, strict=True)),
-        "real_time_factor": ran_ticks * sc["simulation.control_period"] / med(closed),
+        "real_time_factor": ran_ticks * sc.settings.simulation.control_period / med(closed),
         "recording_overhead": med(writes),
         "per_tick_us": {k: med(v) for k, v in parts.items()},
         **extra,

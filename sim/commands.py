@@ -124,7 +124,7 @@ def write_outputs(metrics_path: Path | None, metrics: dict | list, rrd: Path | N
 def _announce(exp: Experiment) -> None:
     laps = f"{exp.laps} laps of " if exp.laps > 1 else ""
     print(f"emrac-sim: running {exp.scenario.name}: {laps}{exp.track.name} "
-          f"({exp.track.length:.0f} m), {exp.scenario['tyres.mode']} tyres; Ctrl-C ends the "
+          f"({exp.track.length:.0f} m), {exp.settings.scene.tyres.mode} tyres; Ctrl-C ends the "
           "run and keeps its outputs", file=sys.stderr, flush=True)
 
 

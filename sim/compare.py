@@ -7,16 +7,18 @@ import json
 import os
 import sys
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
 
 from tracks import InputError
 
 from .cli import exit_code_of
 from .commands import check_live, print_summary, write_outputs
+from .controllers import resolve_spec
 from .metrics import compute_metrics
 from .output import check_writable
 from .progress import Progress, progress_wanted
 from .runner import Experiment, InterruptFlag, run
-from .scenario import CONTROLLERS, known_scenarios, load_scenario
+from .scenario import known_scenarios, load_scenario
 
 TABLE = (("controller", "controller", "{}"), ("scenario", "scenario", "{}"),
          ("status", "status", "{}"), ("cross_track_rms_m", "ηxt rms m", "{:.4f}"),
@@ -25,27 +27,29 @@ TABLE = (("controller", "controller", "{}"), ("scenario", "scenario", "{}"),
          ("lateral_accel_max_mps2", "ay max m/s²", "{:.2f}"))
 
 
-def _split(text: str, option: str, allowed: list[str] | tuple[str, ...]) -> list[str]:
+def _split(text: str, option: str) -> list[str]:
     items = [t.strip() for t in text.split(",") if t.strip()]
     if not items:
         raise InputError(option, "expected a comma-separated list")
-    for item in items:
-        if item not in allowed and not item.endswith(".toml"):
-            raise InputError(option, f"unknown {item!r}; known: {', '.join(allowed)}")
     return items
 
 
 def _one(scenario: str, controller: str, overrides: list[str], keep_trace: bool):
-    sc = load_scenario(scenario, overrides + [f"controller={controller}"])
-    result = run(Experiment.build(sc))
+    result = run(Experiment.build(load_scenario(scenario, overrides), controller=controller))
     metrics = compute_metrics(result)
     return metrics, (result if keep_trace else None)
 
 
 def cmd_compare(args) -> int:
-    scenarios = _split(args.scenarios, "--scenarios", known_scenarios())
-    controllers = _split(args.controllers, "--controllers", CONTROLLERS)
-    for name in scenarios:  # validate everything before a minute is spent
+    scenarios = _split(args.scenarios, "--scenarios")
+    for name in scenarios:
+        if name not in known_scenarios() and not name.endswith(".toml"):
+            raise InputError("--scenarios", f"unknown {name!r}; known: "
+                             f"{', '.join(known_scenarios())}")
+    # validate everything before a minute is spent
+    controllers = [resolve_spec(c, Path, "--controllers")
+                   for c in _split(args.controllers, "--controllers")]
+    for name in scenarios:
         load_scenario(name, args.set)
     if args.rrd is not None:
         check_writable(args.rrd, "--rrd")

@@ -1,45 +1,197 @@
-"""Building a scenario's lateral controller behind the shared interface."""
+"""Which lateral controller a run drives with: the registry of named controllers (the four
+built-ins and any a user registers), and controllers given as ``package.module:Class`` or
+``path/to/file.py:Class``.
+
+A class is built with the scenario's ``[controller_options]`` as keyword arguments; a
+constructor that also takes ``period`` (s), ``vehicle`` (the nominal ``VehicleParams``) or
+``settings`` (the scenario's ``Settings``) gets them filled in. Every problem with a
+controller's spec, module, class or options is an ``InputError`` raised before anything
+runs.
+"""
 
 from __future__ import annotations
 
-import emrac
-from emrac import AdaptationGains, DesignWeights, Emrac, VehicleParams
+import hashlib
+import importlib
+import importlib.util
+import inspect
+import os
+import sys
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
 
-from .scenario import Scenario
+from emrac import Emrac, baselines
+from emrac.interface import Controller
+from tracks import InputError
 
+from .settings import Settings
 
-def vehicle_params(sc: Scenario) -> VehicleParams:
-    """The controller's nominal vehicle: the scenario's, deliberately not the plant's
-    identified one."""
-    cm = sc["controller_model"]
-    tau = cm["actuator_time_constant"] if cm["actuator_model"] != "none" else 0.0
-    return VehicleParams(
-        mass=cm["mass"], yaw_inertia=cm["yaw_inertia"], lf=cm["lf"], lr=cm["lr"],
-        cornering_stiffness_front=cm["cornering_stiffness_front"],
-        cornering_stiffness_rear=cm["cornering_stiffness_rear"],
-        actuator_time_constant=tau, actuator_model=cm["actuator_model"],
-        steer_limit=cm["steer_limit"], steer_rate_limit=cm["steer_rate_limit"],
-    )
-
-
-def design_weights(sc: Scenario) -> DesignWeights:
-    d = sc["design"]
-    return DesignWeights(tuple(d["state_weights"]), d["input_weight"], d["lyapunov_weight"])
+# What a controller is built from: the settings and its [controller_options].
+Factory = Callable[[Settings, Mapping[str, Any]], Controller]
+INJECTED = ("period", "vehicle", "settings")  # constructor arguments filled in by name
 
 
-def make_controller(sc: Scenario, name: str | None = None) -> emrac.Controller:
-    name = name or sc["controller"]
-    params = vehicle_params(sc)
-    period = sc["simulation.control_period"]
-    if name == "emrac":
-        return Emrac(params, period, AdaptationGains(**sc["adaptation"]), design_weights(sc))
-    from emrac import baselines  # the baseline controllers
+def _no_options(name: str, build: Callable[[Settings], Controller]) -> Factory:
+    def factory(settings: Settings, options: Mapping[str, Any]) -> Controller:
+        if options:
+            raise InputError("controller_options", f"the built-in controller {name!r} takes "
+                             "no options (its settings are the scenario's [adaptation], "
+                             "[design] and [baselines] tables); found "
+                             + ", ".join(options))
+        return build(settings)
 
-    if name == "lqr":
-        return baselines.Lqr(params, period, design_weights(sc))
-    if name == "pure-pursuit":
-        return baselines.PurePursuit(params, period)
-    if name == "stanley":
-        b = sc["baselines"]
-        return baselines.Stanley(params, period, b["stanley_gain"], b["stanley_softening"])
-    raise AssertionError(name)  # the scenario schema admits only the names above
+    return factory
+
+
+_REGISTRY: dict[str, Factory] = {
+    "emrac": _no_options("emrac", lambda s: Emrac(
+        s.vehicle, s.simulation.control_period, s.adaptation, s.design)),
+    "lqr": _no_options("lqr", lambda s: baselines.Lqr(
+        s.vehicle, s.simulation.control_period, s.design)),
+    "pure-pursuit": _no_options("pure-pursuit", lambda s: baselines.PurePursuit(
+        s.vehicle, s.simulation.control_period)),
+    "stanley": _no_options("stanley", lambda s: baselines.Stanley(
+        s.vehicle, s.simulation.control_period, s.baselines.stanley_gain,
+        s.baselines.stanley_softening)),
+}
+BUILT_IN = tuple(_REGISTRY)
+
+
+def register_controller(name: str, factory: Factory | type) -> None:
+    """Make ``name`` select a controller: a class (built like a ``module:Class`` one) or
+    a factory ``(settings, options) -> controller``. Registration is per process."""
+    if not name or ":" in name:
+        raise ValueError(f"a controller name has no ':' and is not empty, got {name!r}")
+    if inspect.isclass(factory):
+        cls = factory
+        _REGISTRY[name] = lambda settings, options: construct(cls, name, settings, options)
+    else:
+        _REGISTRY[name] = factory
+
+
+def controller_names() -> tuple[str, ...]:
+    return tuple(_REGISTRY)
+
+
+def _describe_known() -> str:
+    return (", ".join(_REGISTRY) + ", package.module:Class or path/to/file.py:Class")
+
+
+def resolve_spec(spec: str, resolve: Callable[[str], Path], blame: str) -> str:
+    """Check a controller spec and return it with a file's path resolved (relative paths
+    from the scenario's folder, as other paths in it); the module is imported and the
+    class checked here, so a bad spec fails before a run."""
+    if spec in _REGISTRY:
+        return spec
+    target, colon, attr = spec.rpartition(":")
+    if not colon or not target or not attr:
+        raise InputError(blame, f"unknown controller {spec!r}; known: {_describe_known()}",
+                         "controller")
+    if _is_file(target):
+        spec = f"{resolve(target)}:{attr}"
+    controller_class(spec, blame)
+    return spec
+
+
+def _is_file(target: str) -> bool:
+    return target.endswith(".py") or "/" in target or os.sep in target
+
+
+def controller_class(spec: str, blame: str = "controller") -> type:
+    """The class a ``module:Class`` or ``file.py:Class`` spec names, checked to have
+    ``reset()`` and ``step(measurement)``."""
+    target, _, attr = spec.rpartition(":")
+    module = _import_file(Path(target), blame) if _is_file(target) else \
+        _import_module(target, blame)
+    if not hasattr(module, attr):
+        raise InputError(blame, f"{target} has no {attr!r}", "controller")
+    cls = getattr(module, attr)
+    missing = [m for m in ("reset", "step") if not callable(getattr(cls, m, None))]
+    if missing or not callable(cls):
+        raise InputError(blame, f"{spec} is not a controller: it lacks "
+                         f"{' and '.join(m + '()' for m in missing) or 'a constructor'} "
+                         "(a controller has reset() and step(measurement) -> float)",
+                         "controller")
+    return cls
+
+
+def _import_file(path: Path, blame: str):
+    if not path.is_file():
+        raise InputError(blame, f"no such controller file {path}", "controller")
+    resolved = path.resolve()
+    # One module per file, under a name that cannot clash with an installed one.
+    name = f"_emrac_controller_{hashlib.sha1(str(resolved).encode()).hexdigest()[:10]}"
+    if name in sys.modules:
+        return sys.modules[name]
+    loader_spec = importlib.util.spec_from_file_location(name, resolved)
+    if loader_spec is None or loader_spec.loader is None:
+        raise InputError(blame, f"cannot import {path} (not a Python file)", "controller")
+    module = importlib.util.module_from_spec(loader_spec)
+    sys.modules[name] = module
+    try:
+        loader_spec.loader.exec_module(module)
+    except Exception as exc:
+        del sys.modules[name]
+        raise InputError(blame, f"importing {path} failed: {_one_line(exc)}", "controller") \
+            from None
+    return module
+
+
+def _import_module(name: str, blame: str):
+    if os.getcwd() not in sys.path:  # a user's package beside them, as `python -m` finds it
+        sys.path.append(os.getcwd())
+    try:
+        return importlib.import_module(name)
+    except Exception as exc:
+        raise InputError(blame, f"importing {name} failed: {_one_line(exc)}", "controller") \
+            from None
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text[:200]}" if text else type(exc).__name__
+
+
+def construct(cls: type, spec: str, settings: Settings, options: Mapping[str, Any]):
+    """``cls(**options)``, with ``period``, ``vehicle`` and ``settings`` added where its
+    constructor takes them."""
+    kwargs = dict(options)
+    try:
+        parameters = inspect.signature(cls).parameters
+    except (TypeError, ValueError):
+        parameters = {}
+    provided = {"period": settings.simulation.control_period, "vehicle": settings.vehicle,
+                "settings": settings}
+    for name in INJECTED:
+        if name in parameters and name not in kwargs:
+            kwargs[name] = provided[name]
+    if parameters:
+        try:
+            inspect.signature(cls).bind(**kwargs)
+        except TypeError as exc:
+            raise InputError("controller_options", f"{spec}: {exc}") from None
+    try:
+        return cls(**kwargs)
+    except Exception as exc:
+        raise InputError(f"controller {spec}", f"its constructor raised {_one_line(exc)}") \
+            from None
+
+
+def make_controller(settings: Settings) -> Controller:
+    """The settings' controller, built with their ``[controller_options]``."""
+    spec, options = settings.controller, settings.controller_options
+    if spec in _REGISTRY:
+        return _REGISTRY[spec](settings, options)
+    return construct(controller_class(spec), spec, settings, options)
+
+
+def controller_label(controller: Any, spec: str | None = None) -> str:
+    """A controller's name in tables, folders and recordings: its ``name`` attribute, or
+    its class's name."""
+    name = getattr(controller, "name", None)
+    if isinstance(name, str) and name:
+        return name
+    if spec is not None and ":" not in spec:
+        return spec
+    return type(controller).__name__

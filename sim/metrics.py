@@ -31,7 +31,7 @@ def compute_metrics(result: RunResult) -> dict:
     """The metrics object of ``run --metrics`` (exactly its documented keys)."""
     tr = result.trace
     exp = result.experiment
-    period = exp.scenario["simulation.control_period"]
+    period = exp.settings.simulation.control_period
     steer = tr["steer_applied"]
     steer_rate = np.diff(steer) / period if len(steer) > 1 else np.zeros(0)
     model_error = {name: 0.0 for name in STATE_NAMES}

@@ -12,27 +12,29 @@ import math
 import signal
 import struct
 import time
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from collections.abc import Callable, Generator
+from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import mujoco
 import numpy as np
 
 import tracks
-from emrac import LookAhead, LookAheadPlanner, Measurement
-from emrac.interface import record_width
+from emrac import LookAheadPlanner, Measurement
+from emrac.interface import Controller, record_width
 from tracks import InputError, TrackProjector
 
-from .controllers import make_controller, vehicle_params
+from .controllers import controller_label, make_controller, resolve_spec
 from .plant import Plant, PlantSettings
 from .progress import Progress
 from .scenario import Scenario
-from .scene import SceneSettings, SteeringSettings
+from .settings import Settings
+from .speed_control import SpeedController
 from .trace import SCALARS, Trace
-from .tyres import FrictionMap, FrictionPatch, TyreSettings
+from .tyres import FrictionMap
 
 STATUSES = ("finished", "left_road", "spun", "non_finite", "mujoco_warning", "stalled",
-            "interrupted", "time_limit")
+            "controller_error", "interrupted", "time_limit")
 # A run has spun once the car points across the path or slides sideways beyond this
 # body side-slip: control is lost, so the run ends there (status "spun").
 SPIN_HEADING = math.pi / 2  # |Δψ| (rad)
@@ -41,44 +43,65 @@ SPIN_SIDESLIP = math.radians(20.0)  # |β| = |atan(vy/vx)| (rad)
 
 @dataclass
 class Experiment:
-    """Everything a run needs, built and validated from a scenario before it starts."""
+    """Everything a run needs, built and validated from a scenario before it starts: the
+    track and its speed profile, the plant, the controller, the planner and the speed
+    controller. ``run`` only loops over them."""
 
     scenario: Scenario
     track: tracks.Centreline
     profile: tracks.SpeedProfile
-    friction: FrictionMap
     plant: Plant
+    controller: Controller
     controller_name: str
-    laps: int
+    planner: LookAheadPlanner
+    speed_controller: SpeedController
+    projector: TrackProjector
+
+    @property
+    def settings(self) -> Settings:
+        return self.scenario.settings
+
+    @property
+    def friction(self) -> FrictionMap:
+        return self.settings.friction
+
+    @property
+    def laps(self) -> int:
+        return self.settings.laps
 
     @classmethod
     def build(cls, sc: Scenario, track_override: str | None = None,
-              controller: str | None = None) -> Experiment:
-        params = vehicle_params(sc)
-        spec = track_override or sc.track_spec()
-        track = tracks.load_track(spec, max_curvature=params.max_curvature,
-                                  smoothing=sc["track.smoothing"], verge=sc["track.verge"])
-        laps = sc["laps"]
-        if laps > 1 and not track.closed:
-            raise InputError(sc.source, f"laps = {laps} on the open track {track.name!r} "
+              controller: str | Controller | None = None) -> Experiment:
+        """``controller``: None (the scenario's), a registered name, a ``module:Class`` or
+        ``file.py:Class`` spec (a file's path from the working folder), or a controller
+        object (anything with ``reset()`` and ``step(measurement)``)."""
+        st = sc.settings
+        if isinstance(controller, str):
+            spec = resolve_spec(controller, Path, "--controller")
+            st = replace(st, controller=spec)
+            sc = replace(sc, settings=st)
+        vehicle = st.vehicle
+        track = tracks.load_track(track_override or st.track.spec,
+                                  max_curvature=vehicle.max_curvature,
+                                  smoothing=st.track.smoothing, verge=st.track.verge)
+        if st.laps > 1 and not track.closed:
+            raise InputError(sc.source, f"laps = {st.laps} on the open track {track.name!r} "
                              "(open tracks are driven once)", "laps")
-        friction = FrictionMap(sc["friction.mu"], tuple(
-            FrictionPatch(p["s_start"], p["s_end"], p["mu"], p["lateral_min"],
-                          p["lateral_max"]) for p in sc["friction.patches"]))
-        sp = sc["speed"]
-        limits = tracks.SpeedLimits(v_max=sp["v_max"], lateral_accel=sp["lateral_accel"],
-                                    accel=sp["accel"], brake=sp["brake"],
-                                    v_start=sp["v_start"],
-                                    friction_fraction=sp["friction_fraction"])
-        mu_along = np.array([friction.min_across(s) for s in track.s])
-        profile = tracks.speed_profile(track, limits, friction=mu_along)
-        st = sc["steering"]
-        plant = Plant(track, PlantSettings(
-            scene=SceneSettings(timestep=sc["simulation.timestep"],
-                                steering=SteeringSettings(st["mode"], st["delay"], st["lag"]),
-                                model_path=sc.model_path(),
-                                tyres=TyreSettings(sc["tyres.mode"], sc.tyre_file()))))
-        return cls(sc, track, profile, friction, plant, controller or sc["controller"], laps)
+        mu_along = np.array([st.friction.min_across(s) for s in track.s])
+        profile = tracks.speed_profile(track, st.speed, friction=mu_along)
+        plant = Plant(track, PlantSettings(scene=st.scene))
+        if controller is None or isinstance(controller, str):
+            ctrl = make_controller(st)
+            name = controller_label(ctrl, st.controller)
+        else:
+            missing = [m for m in ("reset", "step") if not callable(getattr(controller, m, None))]
+            if missing:
+                raise InputError("controller", f"{controller!r} is not a controller: it lacks "
+                                 f"{' and '.join(m + '()' for m in missing)}")
+            ctrl, name = controller, controller_label(controller)
+        planner = LookAheadPlanner(st.lookahead, vehicle.lr, vehicle.max_curvature)
+        return cls(sc, track, profile, plant, ctrl, name, planner, plant.speed_controller(),
+                   TrackProjector(track))
 
     def place_at_start(self) -> tuple[float, float, float]:
         """Put the car on the centreline at s = 0, heading along it at the profile's
@@ -124,26 +147,46 @@ class InterruptFlag:
             signal.signal(signal.SIGINT, self._previous)
 
 
-def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
-        timers: dict | None = None, on_start: Callable[[], None] | None = None) -> RunResult:
-    """Drive the experiment's car around its track. ``timers`` (a dict) collects the wall
-    time spent in projection, planner and controller, for the benchmark; ``on_start`` is
-    called once Ctrl-C ends the run cleanly, just before the first tick."""
-    sc = exp.scenario
+@dataclass
+class LoopEnd:
+    """How a tick loop ended: its status, the ticks recorded, the distance driven along
+    the track (m), the packed rows, the MuJoCo warnings and the timers' totals (s)."""
+
+    status: str
+    ticks: int
+    distance: float
+    scalar_rows: bytearray
+    ctrl_rows: bytearray
+    tyre_rows: bytearray | None
+    warnings: list[str]
+    timers: dict[str, float]
+
+
+TickLoop = Generator["str | None", "float | None", LoopEnd]
+
+
+def tick_loop(exp: Experiment, meas: Measurement, record: Controller | None = None,
+              max_ticks: int | None = None, timing: bool = False,
+              interrupt: InterruptFlag | None = None, progress: bool = False) -> TickLoop:
+    """The closed loop as a generator, one control tick per resume.
+
+    Each tick it fills ``meas``, then yields the status the tick's state will end the run
+    with (None while it goes on); it is sent the steering command (rad) for the tick, or
+    None when the controller failed (status ``controller_error``). It then records the
+    tick (``record.record_row`` for the controller's columns, when given), ends the run if
+    the yielded status said so, and steps the physics. It returns a ``LoopEnd``. The car
+    is placed at the start when the generator starts."""
+    st = exp.settings
     plant, track = exp.plant, exp.track
-    period = sc["simulation.control_period"]
-    nstep = int(round(period / sc["simulation.timestep"]))
-    params = vehicle_params(sc)
-    controller = make_controller(sc, exp.controller_name)
-    la = sc["lookahead"]
-    planner = LookAheadPlanner(LookAhead(la["time"], la["minimum"], la["maximum"],
-                                         la["exact"]), params.lr, params.max_curvature)
+    period = st.simulation.control_period
+    nstep = st.simulation.steps_per_tick
+    planner = exp.planner
     geometry = plant.car.geometry
-    speed_ctrl = plant.speed_controller()
-    projector = TrackProjector(track)
+    speed_ctrl = exp.speed_controller
+    projector = exp.projector
     length, closed = track.length, track.closed
     total_distance = length * exp.laps if closed else length
-    limit = sc["simulation.time_limit"] or (2.0 * exp.profile.duration * exp.laps + 30.0)
+    limit = st.simulation.time_limit or (2.0 * exp.profile.duration * exp.laps + 30.0)
     ticks = int(math.ceil(limit / period)) + 1
     if max_ticks is not None:
         ticks = min(ticks, max_ticks)
@@ -153,8 +196,9 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
     scalar_rows, ctrl_rows, tyre_rows = bytearray(), bytearray(), bytearray()
     tyre_view = plant.tyres.recorded_view()
     pack_scalars = struct.Struct(f"{len(SCALARS)}d").pack
-    pack_ctrl = struct.Struct(f"{record_width(controller.record_shapes())}d").pack
-    needs_front = controller.needs_front_axle
+    shapes = record.record_shapes() if record is not None else {}
+    pack_ctrl = struct.Struct(f"{record_width(shapes)}d").pack if shapes else None
+    needs_front = bool(getattr(record, "needs_front_axle", True))
 
     # Fast scalar lookups on the uniform grids.
     desired_speed = track.sampler(exp.profile.speed)
@@ -165,28 +209,24 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
     ds = track.spacing
     preview = speed_ctrl.gains.preview
 
-    stall_speed, stall_time = sc["simulation.stall_speed"], sc["simulation.stall_time"]
+    stall_speed, stall_time = st.simulation.stall_speed, st.simulation.stall_time
     spin_slip = math.tan(SPIN_SIDESLIP)
     uniform_mu = (exp.friction.mu,) * 4 if not exp.friction.patches else None
     half_track, lf, lr = 0.5 * geometry.track_width, geometry.lf, geometry.lr
 
     x0, y0, heading0 = exp.place_at_start()
-    controller.reset()
     speed_ctrl.reset()
 
     warnings: list[str] = []
     mujoco.set_mju_user_warning(warnings.append)
     status = "finished"
-    meas = Measurement()
     hint = projector.nearest_index(x0, y0, heading0)
     hint_la = hint
     laps_done, s_prev = 0, 0.0
     slow_since = None
-    t_proj = t_plan = t_ctrl = t_phys = 0.0
+    t_proj = t_plan = t_phys = 0.0
     clock = time.perf_counter
-    timing = timers is not None
     prog = Progress(total_distance, progress)
-    wall0 = clock()
     k = 0
     distance = 0.0
     # Bound methods and locals: the loop runs 100 times a simulated second, and attribute
@@ -194,127 +234,187 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
     read_state, project, offset_along = plant.state, projector.project, \
         projector.lateral_offset_along
     lookahead, reference_curvature = planner.distance_ahead_of_cg, planner.curvature
-    controller_step, speed_step, advance = controller.step, speed_ctrl.step, plant.advance
+    speed_step, advance = speed_ctrl.step, plant.advance
     isfinite, cos, sin = math.isfinite, math.cos, math.sin
     friction_at = exp.friction.at
     show_progress = prog.enabled
     try:
-        with InterruptFlag() as interrupt:
-            if on_start is not None:
-                on_start()
-            while k < ticks:
-                (px, py, pz, yaw, roll, pitch, vx, vy, yaw_rate, steering, lateral_accel,
-                 _) = read_state()
-                if not isfinite(px + py + vx + yaw_rate):  # any inf or nan makes the sum one
-                    status = "non_finite"
-                    break
-                if timing:
-                    t0 = clock()
-                s, offset, dpsi, hint = project(px, py, yaw, hint)
-                if closed and s < s_prev - 0.5 * length:
-                    laps_done += 1
-                elif closed and s > s_prev + 0.5 * length:
-                    laps_done -= 1
-                s_prev = s
-                distance = laps_done * length + s
-                cos_yaw, sin_yaw = cos(yaw), sin(yaw)
-                # ηxt along the car's lateral axis: −d / cos Δψ on the path's local tangent
-                # (within 0.2 mm of the exact line intersection on Brands Hatch, and cheaper).
-                if -0.3 < dpsi < 0.3 and -2.0 < offset < 2.0:
-                    cross_track = -offset / cos(dpsi)
-                else:
-                    cross_track, _ = offset_along(px, py, yaw, hint)
-                xi = lookahead(vx)
-                eta_la, hint_la = offset_along(px + xi * cos_yaw, py + xi * sin_yaw, yaw, hint_la)
-                if needs_front:
-                    meas.front_axle_offset, _ = offset_along(px + lf * cos_yaw, py + lf * sin_yaw,
-                                                             yaw, hint)
-                if timing:
-                    t1 = clock()
-                    t_proj += t1 - t0
-                kappa_ref = reference_curvature(eta_la, vx, xi)
-                if timing:
-                    t2 = clock()
-                    t_plan += t2 - t1
-                kappa_des = desired_curvature(s)
-                meas.vx, meas.vy, meas.yaw_rate, meas.steering = vx, vy, yaw_rate, steering
-                meas.reference_curvature, meas.lookahead_offset = kappa_ref, eta_la
-                meas.lookahead_distance, meas.heading_error = lr + xi, dpsi
-                meas.path_curvature = kappa_des
-                steer_cmd = controller_step(meas)
-                if timing:
-                    t3 = clock()
-                    t_ctrl += t3 - t2
-                v_des = desired_speed(s)
-                v_ahead = desired_speed(s + (vx if vx > 1.0 else 1.0) * preview)
-                torque = speed_step(vx, v_des, v_ahead, period)
-                if uniform_mu:
-                    mu = uniform_mu
-                else:
-                    mu = (friction_at(s + lf, offset + half_track),
-                          friction_at(s + lf, offset - half_track),
-                          friction_at(s - lr, offset + half_track),
-                          friction_at(s - lr, offset - half_track))
-                scalar_rows += pack_scalars(
-                    k * period, distance, px, py, pz, yaw, roll, pitch, vx, vy, yaw_rate,
-                    kappa_des, kappa_ref, yaw_rate / vx if vx > 0.5 else 0.0, steer_cmd,
-                    steering, cross_track, offset, dpsi, eta_la, v_des, lateral_accel, torque,
-                    mu[0], mu[1], mu[2], mu[3])
-                ctrl_rows += pack_ctrl(*controller.record_row)
-                if tyre_view is not None:
-                    tyre_rows += tyre_view.tobytes()
-                k += 1
-                # End conditions, judged on this tick's state.
-                i = int(s / ds)
-                if i > n_samples - 1:
-                    i = n_samples - 1
-                if offset > wl[i] + verge or -offset > wr[i] + verge:
-                    status = "left_road"
-                    break
-                if dpsi > SPIN_HEADING or dpsi < -SPIN_HEADING or \
-                        abs(vy) > spin_slip * (vx if vx > 1.0 else 1.0):
-                    status = "spun"
-                    break
-                if distance >= total_distance:
-                    break
-                if vx < stall_speed:
-                    slow_since = k * period if slow_since is None else slow_since
-                    if k * period - slow_since >= stall_time:
-                        status = "stalled"
-                        break
-                else:
-                    slow_since = None
-                if interrupt.hit:
-                    status = "interrupted"
-                    break
-                if timing:
-                    t4 = clock()
-                    advance(steer_cmd, torque, mu, nstep)
-                    t_phys += clock() - t4
-                else:
-                    advance(steer_cmd, torque, mu, nstep)
-                if warnings:
-                    status = "mujoco_warning"
-                    break
-                if show_progress:
-                    prog.update(distance)
+        while k < ticks:
+            (px, py, pz, yaw, roll, pitch, vx, vy, yaw_rate, steering, lateral_accel,
+             _) = read_state()
+            if not isfinite(px + py + vx + yaw_rate):  # any inf or nan makes the sum one
+                status = "non_finite"
+                break
+            if timing:
+                t0 = clock()
+            s, offset, dpsi, hint = project(px, py, yaw, hint)
+            if closed and s < s_prev - 0.5 * length:
+                laps_done += 1
+            elif closed and s > s_prev + 0.5 * length:
+                laps_done -= 1
+            s_prev = s
+            distance = laps_done * length + s
+            cos_yaw, sin_yaw = cos(yaw), sin(yaw)
+            # ηxt along the car's lateral axis: −d / cos Δψ on the path's local tangent
+            # (within 0.2 mm of the exact line intersection on Brands Hatch, and cheaper).
+            if -0.3 < dpsi < 0.3 and -2.0 < offset < 2.0:
+                cross_track = -offset / cos(dpsi)
             else:
-                if max_ticks is None:
-                    status = "time_limit"  # simulation.time_limit passed before the finish
+                cross_track, _ = offset_along(px, py, yaw, hint)
+            xi = lookahead(vx)
+            eta_la, hint_la = offset_along(px + xi * cos_yaw, py + xi * sin_yaw, yaw, hint_la)
+            if needs_front:
+                meas.front_axle_offset, _ = offset_along(px + lf * cos_yaw, py + lf * sin_yaw,
+                                                         yaw, hint)
+            if timing:
+                t1 = clock()
+                t_proj += t1 - t0
+            kappa_ref = reference_curvature(eta_la, vx, xi)
+            if timing:
+                t_plan += clock() - t1
+            kappa_des = desired_curvature(s)
+            meas.vx, meas.vy, meas.yaw_rate, meas.steering = vx, vy, yaw_rate, steering
+            meas.reference_curvature, meas.lookahead_offset = kappa_ref, eta_la
+            meas.lookahead_distance, meas.heading_error = lr + xi, dpsi
+            meas.path_curvature = kappa_des
+            # End conditions, judged on this tick's state: said now (a Gymnasium step
+            # returns them with the observation), applied once the tick is recorded.
+            i = int(s / ds)
+            if i > n_samples - 1:
+                i = n_samples - 1
+            ending = None
+            if offset > wl[i] + verge or -offset > wr[i] + verge:
+                ending = "left_road"
+            elif dpsi > SPIN_HEADING or dpsi < -SPIN_HEADING or \
+                    abs(vy) > spin_slip * (vx if vx > 1.0 else 1.0):
+                ending = "spun"
+            elif distance >= total_distance:
+                ending = "finished"
+            elif vx < stall_speed:
+                slow_since = (k + 1) * period if slow_since is None else slow_since
+                if (k + 1) * period - slow_since >= stall_time:
+                    ending = "stalled"
+            else:
+                slow_since = None
+            steer_cmd = yield ending or ("time_limit" if k + 1 >= ticks and max_ticks is None
+                                         else None)
+            if steer_cmd is None:
+                status = "controller_error"
+                break
+            v_des = desired_speed(s)
+            v_ahead = desired_speed(s + (vx if vx > 1.0 else 1.0) * preview)
+            torque = speed_step(vx, v_des, v_ahead, period)
+            if uniform_mu:
+                mu = uniform_mu
+            else:
+                mu = (friction_at(s + lf, offset + half_track),
+                      friction_at(s + lf, offset - half_track),
+                      friction_at(s - lr, offset + half_track),
+                      friction_at(s - lr, offset - half_track))
+            scalar_rows += pack_scalars(
+                k * period, distance, px, py, pz, yaw, roll, pitch, vx, vy, yaw_rate,
+                kappa_des, kappa_ref, yaw_rate / vx if vx > 0.5 else 0.0, steer_cmd,
+                steering, cross_track, offset, dpsi, eta_la, v_des, lateral_accel, torque,
+                mu[0], mu[1], mu[2], mu[3])
+            if pack_ctrl is not None:
+                ctrl_rows += pack_ctrl(*record.record_row)
+            if tyre_view is not None:
+                tyre_rows += tyre_view.tobytes()
+            k += 1
+            if ending is not None:
+                status = ending
+                break
+            if interrupt is not None and interrupt.hit:
+                status = "interrupted"
+                break
+            if timing:
+                t4 = clock()
+                advance(steer_cmd, torque, mu, nstep)
+                t_phys += clock() - t4
+            else:
+                advance(steer_cmd, torque, mu, nstep)
+            if warnings:
+                status = "mujoco_warning"
+                break
+            if show_progress:
+                prog.update(distance)
+        else:
+            if max_ticks is None:
+                status = "time_limit"  # simulation.time_limit passed before the finish
     finally:
         mujoco.set_mju_user_warning(None)
-    wall = clock() - wall0
-    prog.close()
-    trace = Trace.from_buffers(scalar_rows, ctrl_rows, controller.record_shapes(),
-                               tyre_rows if tyre_view is not None else None)
-    trace.meta = {"scenario": sc.name, "track": track.name,
+        prog.close()
+    return LoopEnd(status, k, max(distance, 0.0), scalar_rows, ctrl_rows,
+                   tyre_rows if tyre_view is not None else None, warnings,
+                   {"projection": t_proj, "planner": t_plan, "physics": t_phys})
+
+
+def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
+        timers: dict | None = None, on_start: Callable[[], None] | None = None) -> RunResult:
+    """Drive the experiment's car around its track with its controller. ``timers`` (a
+    dict) collects the wall time spent in projection, planner, controller and physics, for
+    the benchmark; ``on_start`` is called once Ctrl-C ends the run cleanly, just before
+    the first tick. A controller that raises, or returns something other than a finite
+    number, ends the run with status ``controller_error`` and a message naming the tick."""
+    controller = exp.controller
+    controller.reset()
+    shapes = controller.record_shapes() if hasattr(controller, "record_shapes") else {}
+    meas = Measurement()
+    timing = timers is not None
+    clock = time.perf_counter
+    t_ctrl = 0.0
+    step = controller.step
+    isfinite = math.isfinite
+    failure = None
+    k = 0
+    with InterruptFlag() as interrupt:
+        if on_start is not None:
+            on_start()
+        wall0 = clock()
+        loop = tick_loop(exp, meas, controller if shapes else None, max_ticks, timing,
+                         interrupt, progress)
+        try:
+            next(loop)
+            while True:
+                if timing:
+                    t0 = clock()
+                try:
+                    command = step(meas)
+                except Exception as exc:  # the user's code: any error ends the run cleanly
+                    failure, command = _describe_error(exc), None
+                else:
+                    try:
+                        number = isfinite(command)
+                    except TypeError:  # not a number at all
+                        number = False
+                    if not number:
+                        failure = f"returned {command!r}, not a finite number"
+                        command = None
+                if timing:
+                    t_ctrl += clock() - t0
+                loop.send(command)
+                k += 1
+        except StopIteration as stop:
+            end: LoopEnd = stop.value
+        wall = clock() - wall0
+    period = exp.settings.simulation.control_period
+    trace = Trace.from_buffers(end.scalar_rows, end.ctrl_rows, shapes, end.tyre_rows)
+    trace.meta = {"scenario": exp.scenario.name, "track": exp.track.name,
                   "controller": exp.controller_name, "control_period": period}
     if timers is not None:
-        timers.update(projection=t_proj, planner=t_plan, controller=t_ctrl, physics=t_phys,
-                      wall=wall, ticks=k)
+        timers.update(end.timers, controller=t_ctrl, wall=wall, ticks=end.ticks)
     within = True
-    if hasattr(controller, "within_bounds_along") and k:
+    if hasattr(controller, "within_bounds_along") and end.ticks:
         within = controller.within_bounds_along(trace["vx"], trace["ctrl_delta_K"],
                                                 trace["ctrl_delta_KR"], trace["ctrl_KN"])
-    return RunResult(trace, status, wall, k * period, max(distance, 0.0), exp, within,
-                     warnings[:5])
+    messages = list(end.warnings[:5])
+    if end.status == "controller_error":
+        messages.insert(0, f"controller {exp.controller_name!r} {failure} at tick {k} "
+                        f"(t = {k * period:.2f} s)")
+    return RunResult(trace, end.status, wall, end.ticks * period, end.distance, exp, within,
+                     messages)
+
+
+def _describe_error(exc: Exception) -> str:
+    text = " ".join(str(exc).split())[:200]
+    return f"raised {type(exc).__name__}" + (f": {text}" if text else "")

@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import copy
 import difflib
+import hashlib
 import math
 import tomllib
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -21,15 +23,15 @@ from emrac import ACTUATOR_MODELS
 from tracks import InputError
 from tracks.errors import read_text
 
+from .settings import Settings, build_settings
 from .tyres import TYRE_MODES
-
-CONTROLLERS = ("emrac", "lqr", "pure-pursuit", "stanley")
 
 
 @dataclass(frozen=True)
 class Field:
     """One scenario value: its ``kind`` ("float", "int", "bool", "str", "floats",
-    "patches"), default, range and, for strings, the allowed choices."""
+    "patches", "options": a free table of keyword arguments), default, range and, for
+    strings, the allowed choices."""
 
     kind: str
     default: Any
@@ -45,7 +47,7 @@ class Field:
             return "one of " + ", ".join(repr(c) for c in self.choices)
         what = {"float": "a number", "int": "an integer", "bool": "true or false",
                 "str": "a string", "floats": "a list of numbers",
-                "patches": "a list of tables"}[self.kind]
+                "patches": "a list of tables", "options": "a table"}[self.kind]
         if self.lo is not None or self.hi is not None:
             lo = "" if self.lo is None else f"{'(' if self.lo_open else '['}{self.lo:g}"
             hi = "" if self.hi is None else f"{self.hi:g}{')' if self.hi_open else ']'}"
@@ -66,7 +68,9 @@ SCHEMA: dict[str, Any] = {
     "name": Field("str", "custom"),
     "description": Field("str", ""),
     "laps": Field("int", 1, 1, 1000),
-    "controller": Field("str", "emrac", choices=CONTROLLERS),
+    # a built-in name, package.module:Class or path/to/file.py:Class (sim.controllers)
+    "controller": Field("str", "emrac"),
+    "controller_options": Field("options", {}),
     "track": {
         "name": Field("str", "gaydon"),
         "smoothing": Field("float", 3.0, 0.0, 50.0, unit="m"),
@@ -160,12 +164,16 @@ def known_scenarios() -> list[str]:
 
 @dataclass(frozen=True)
 class Scenario:
-    """A validated scenario: ``values`` is the complete nested dict, ``source`` the file
-    (or "defaults"), ``base_dir`` where relative paths in it are resolved."""
+    """A validated scenario: ``values`` is the complete nested dict, ``settings`` the same
+    typed (what runs are built from), ``source`` the file (or "defaults"), ``base_dir``
+    where relative paths in it are resolved, ``overrides`` the ``key=value`` texts applied
+    on top of the file, as (key, value) pairs."""
 
     values: dict
     source: str
     base_dir: Path
+    settings: Settings
+    overrides: tuple[tuple[str, Any], ...] = ()
 
     def __getitem__(self, dotted: str) -> Any:
         node: Any = self.values
@@ -177,25 +185,27 @@ class Scenario:
     def name(self) -> str:
         return self.values["name"]
 
-    def _resolve(self, path: str) -> Path:
-        """A relative path in the scenario: beside the scenario file when it is there,
-        otherwise from the working folder (where a ``--set`` path was typed)."""
+    def overrides_hash(self) -> str | None:
+        """8 hex digits naming this set of overrides (None without any): the same values
+        give the same digits whatever their order or spelling."""
+        if not self.overrides:
+            return None
+        latest = dict(self.overrides)  # a key set twice counts once, with its last value
+        text = repr(sorted((key, repr(value)) for key, value in latest.items()))
+        return hashlib.sha256(text.encode()).hexdigest()[:8]
+
+
+def resolver(base_dir: Path):
+    """How a relative path written in a scenario is found: beside the scenario file when
+    it is there, otherwise from the working folder (where a ``--set`` path was typed)."""
+
+    def resolve(path: str) -> Path:
         p = Path(path)
-        if p.is_absolute() or not (self.base_dir / p).exists():
+        if p.is_absolute() or not (base_dir / p).exists():
             return p
-        return self.base_dir / p
+        return base_dir / p
 
-    def track_spec(self) -> str:
-        name = self["track.name"]
-        return str(self._resolve(name)) if name.endswith(".csv") else name
-
-    def model_path(self) -> Path | None:
-        path = self["vehicle.model"]
-        return self._resolve(path) if path else None
-
-    def tyre_file(self) -> Path | None:
-        path = self["tyres.params_file"]
-        return self._resolve(path) if path else None
+    return resolve
 
 
 def _suggest(key: str, options) -> str:
@@ -234,6 +244,10 @@ def _check_value(source: str, key: str, field: Field, value: Any) -> Any:
             raise bad(repr(value))
         item = Field("float", 0.0, field.lo, field.hi)
         return [_check_value(source, f"{key}[{i}]", item, v) for i, v in enumerate(value)]
+    if kind == "options":
+        if not isinstance(value, dict):
+            raise bad(repr(value))
+        return value
     if kind == "patches":
         if not isinstance(value, list):
             raise bad(repr(value))
@@ -337,17 +351,46 @@ def apply_override(raw: dict, key: str, value: Any) -> None:
             raise InputError("--set", f"unknown key{_suggest(part, options)}; known here: "
                              f"{', '.join(options)}", ".".join(parts[:depth + 1]))
         schema = schema[part]
+        if isinstance(schema, Field) and schema.kind == "options" and depth < len(parts) - 1:
+            node = node.setdefault(part, {})  # controller_options.<any keyword>
+            for inner in parts[depth + 1:-1]:
+                node = node.setdefault(inner, {})
+            node[parts[-1]] = value
+            return
         if depth < len(parts) - 1:
             if not isinstance(schema, dict):
                 raise InputError("--set", "is not a table", ".".join(parts[:depth + 1]))
             node = node.setdefault(part, {})
     if isinstance(schema, dict):
         raise InputError("--set", "is a table; set one of its keys: " + ", ".join(schema), key)
-    node[parts[-1]] = value
+    node[parts[-1]] = copy.deepcopy(value)
 
 
-def load_scenario(spec: str | None = None, overrides: list[str] | None = None) -> Scenario:
-    """A scenario by name (shipped) or path; ``overrides`` are ``key=value`` strings."""
+def normalise_overrides(overrides: Iterable[str] | Mapping[str, Any] | None
+                        ) -> list[tuple[str, Any]]:
+    """``key=value`` strings (as ``--set`` takes them) or a mapping of keys to values, as
+    (key, value) pairs."""
+    if overrides is None:
+        return []
+    if isinstance(overrides, Mapping):
+        for key in overrides:
+            if not isinstance(key, str) or not key:
+                raise InputError("overrides", f"keys are dotted scenario keys, found {key!r}")
+        return list(overrides.items())
+    if isinstance(overrides, str):
+        overrides = [overrides]
+    return [parse_override(text) if isinstance(text, str) else _not_text(text)
+            for text in overrides]
+
+
+def _not_text(item: Any):
+    raise InputError("overrides", f"expected 'key=value' strings, found {item!r}")
+
+
+def load_scenario(spec: str | None = None,
+                  overrides: Iterable[str] | Mapping[str, Any] | None = None) -> Scenario:
+    """A scenario by name (shipped) or path; ``overrides`` are ``key=value`` strings or a
+    mapping such as ``{"speed.v_max": 18.0}``."""
     spec = spec or "gaydon"
     if spec.endswith(".toml") or "/" in spec:
         path = Path(spec)
@@ -363,9 +406,9 @@ def load_scenario(spec: str | None = None, overrides: list[str] | None = None) -
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(path, f"invalid TOML: {exc}") from None
+    pairs = normalise_overrides(overrides)
     overridden = set()
-    for text in overrides or []:
-        key, value = parse_override(text)
+    for key, value in pairs:
         apply_override(raw, key, value)
         overridden.add(key)
     try:
@@ -378,5 +421,11 @@ def load_scenario(spec: str | None = None, overrides: list[str] | None = None) -
     if "name" not in raw:
         values["name"] = path.stem
     _cross_checks(source, values)
-    return Scenario(values, source, path.parent)
+    resolve = resolver(path.parent)
+    from .controllers import resolve_spec  # imports a user's module
+
+    blame = "--set" if "controller" in overridden else source
+    controller = resolve_spec(values["controller"], resolve, blame)
+    return Scenario(values, source, path.parent,
+                    build_settings(values, source, resolve, controller), tuple(pairs))
 

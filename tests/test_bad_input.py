@@ -56,7 +56,7 @@ SCENARIO_CASES = [
     ("speed", "v_max", "0.0", ["speed.v_max", "(0, 80] m/s", "found 0.0"]),
     ("lookahead", "minimum", "-1.0", ["lookahead.minimum", "(0, 500] m"]),
     ("lookahead", "minimum", "40.0", ["lookahead.minimum", "exceeds maximum"]),
-    (None, "controller", '"mpc"', ["controller", "one of 'emrac'"]),
+    (None, "controller", '"mpc"', ["controller", "unknown controller 'mpc'", "file.py:Class"]),
     ("tyres", "mode", '"magic"', ["tyres.mode", "'mf'", "'linear'", "'contact'"]),
     (None, "seed", "0", ["seed", "unknown key"]),  # removed: runs are deterministic
     (None, "laps", "1.5", ["laps", "an integer"]),
