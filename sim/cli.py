@@ -53,6 +53,11 @@ def _parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="drive one scenario and report its metrics")
     r.add_argument("scenario", nargs="?", default="gaydon", help="name or FILE.toml")
     r.add_argument("--track", help="gaydon, a shipped circuit name, or FILE.csv")
+    r.add_argument("--controller", metavar="SPEC",
+                   help="emrac, lqr, pure-pursuit, stanley, package.module:Class or "
+                        "path/to/file.py:Class (default: the scenario's)")
+    r.add_argument("--trace", type=Path, metavar="PATH",
+                   help="write the whole trace, every column, as .parquet or .csv")
     r.add_argument("--metrics", type=Path, help="write the metrics JSON here")
     r.add_argument("--no-record", action="store_true", help="write no recording")
     run_options(r)
@@ -65,7 +70,8 @@ def _parser() -> argparse.ArgumentParser:
 
     c = sub.add_parser("compare", help="every controller on every scenario, in parallel")
     c.add_argument("--scenarios", default="gaydon,gaydon-slow-actuator,gaydon-wet")
-    c.add_argument("--controllers", default="emrac,lqr,pure-pursuit,stanley")
+    c.add_argument("--controllers", default="emrac,lqr,pure-pursuit,stanley",
+                   help="comma-separated: names, package.module:Class or file.py:Class")
     c.add_argument("--json", action="store_true")
     c.add_argument("--jobs", type=int, default=0, help="processes (0: one per core)")
     run_options(c)

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import re
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +14,7 @@ from tracks import InputError
 
 from .cli import ROBUSTNESS_CASES, Interrupted, OutputError, exit_code, exit_code_of
 from .metrics import compute_metrics
-from .output import atomic_write, check_writable, write_json
+from .output import atomic_write, check_table_path, check_writable, write_json, write_table
 from .progress import progress_wanted
 from .runner import Experiment, RunResult, run
 from .scenario import load_scenario
@@ -24,19 +26,47 @@ def run_view(result: RunResult, name: str | None = None):
     exp = result.experiment
     g = exp.plant.car.geometry
     return RunView(name or exp.scenario.name, exp.track, result.trace.columns(),
-                   g.wheelbase, g.track_width, g.lf, g.lr, g.wheel_radius, g.wheel_centre_z)
+                   g.wheelbase, g.track_width, g.lf, g.lr, g.wheel_radius, g.wheel_centre_z,
+                   controller=exp.controller_name)
+
+
+def run_label(exp: Experiment, track: bool = False, controller: bool = False) -> str:
+    """``<scenario>[-<track>][-<controller>][-<override hash>]``: the default output
+    folder's name, so that runs that differ never share one (the track and controller
+    parts appear when they were chosen apart from the scenario)."""
+    parts = [exp.scenario.name]
+    if track:
+        parts.append(exp.track.name)
+    if controller:
+        parts.append(exp.controller_name)
+    digest = exp.scenario.overrides_hash()
+    if digest:
+        parts.append(digest)
+    return "-".join(entity_safe(p) for p in parts)
+
+
+def entity_safe(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.+-]", "_", text) or "_"
+
+
+def recording_id(result: RunResult, label: str | None = None) -> str:
+    """Unique per run: its label (scenario, track, controller, override hash) and the
+    time it started (the recorder adds a random tag too)."""
+    started = time.strftime("%Y%m%dT%H%M%S", time.localtime(result.started))
+    return f"{label or run_label(result.experiment)}-{started}"
 
 
 def write_recording(path: Path | None, results: list[tuple[str, RunResult]],
-                    live: bool = False) -> None:
+                    live: bool = False, label: str | None = None) -> None:
     """One recording of these runs, written complete to a temporary file and renamed."""
     from viz import record_runs
 
     views = [run_view(r, name) for name, r in results]
+    rid = recording_id(results[0][1], label if len(results) == 1 else None)
     if path is None:
-        record_runs(views, None, live=live)
+        record_runs(views, None, live=live, recording_id=rid)
         return
-    atomic_write(path, lambda tmp: record_runs(views, tmp, live=live))
+    atomic_write(path, lambda tmp: record_runs(views, tmp, live=live, recording_id=rid))
 
 
 def check_live(args) -> None:
@@ -53,33 +83,42 @@ def check_live(args) -> None:
 def cmd_run(args) -> int:
     sc = load_scenario(args.scenario, args.set)
     check_live(args)
-    no_flags = args.rrd is None and args.metrics is None and not args.no_record
+    for path, option in ((args.rrd, "--rrd"), (args.metrics, "--metrics")):
+        if path is not None:
+            check_writable(path, option)
+    if args.trace is not None:
+        check_table_path(args.trace, "--trace")
+    exp = Experiment.build(sc, track_override=args.track, controller=args.controller)
+    label = run_label(exp, track=args.track is not None, controller=args.controller is not None)
     rrd, metrics_path = args.rrd, args.metrics
-    out_dir = None
-    if no_flags:
-        out_dir = Path("runs") / sc.name
+    if rrd is None and metrics_path is None and not args.no_record:
+        out_dir = Path("runs") / label
+        make_folder(out_dir)
         rrd, metrics_path = out_dir / "run.rrd", out_dir / "metrics.json"
     if args.no_record:
         rrd = None
-    for path, option in ((rrd, "--rrd"), (metrics_path, "--metrics")):
-        if path is not None and (out_dir is None or path.parent != out_dir):
-            check_writable(path, option)
-    exp = Experiment.build(sc, track_override=args.track)
-    if out_dir is not None:
-        make_folder(out_dir)
     result = run(exp, progress=progress_wanted(args.quiet),
                  on_start=None if args.quiet else lambda: _announce(exp))
     metrics = compute_metrics(result)
-    write_outputs(metrics_path, metrics, rrd, [(sc.name, result)], live=args.live)
+    if result.error is not None:
+        print(f"emrac-sim: {result.error}; the run ended there (status controller_error)",
+              file=sys.stderr)
+    write_outputs(metrics_path, metrics, rrd, [(sc.name, result)], live=args.live,
+                  label=label, trace_path=args.trace)
     if not args.quiet:
         print_summary([metrics])
         for message in result.messages:
             print(f"  MuJoCo: {message}")
-        if metrics_path is not None:
-            print(f"metrics:   {metrics_path}")
-        if rrd is not None:
-            print(f"recording: {rrd}   (open it with: rerun {rrd})")
+        print_paths(metrics=metrics_path, recording=rrd, trace=args.trace)
     return exit_code(result.status)
+
+
+def print_paths(**paths: Path | None) -> None:
+    """One line per output written: ``metrics:   runs/gaydon/metrics.json`` …"""
+    for kind, path in paths.items():
+        if path is not None:
+            hint = f"   (open it with: rerun {path})" if kind == "recording" else ""
+            print(f"{kind + ':':10s} {path}{hint}")
 
 
 def make_folder(folder: Path) -> None:
@@ -95,8 +134,10 @@ def make_folder(folder: Path) -> None:
 
 
 def write_outputs(metrics_path: Path | None, metrics: dict | list, rrd: Path | None,
-                  results: list[tuple[str, RunResult]], live: bool = False) -> None:
-    """Metrics first (they are small and already computed), then the recording; a file
+                  results: list[tuple[str, RunResult]], live: bool = False,
+                  label: str | None = None, trace_path: Path | None = None) -> None:
+    """Metrics first (they are small and already computed), then the trace table, then
+    the recording; a file
     that cannot be written is an ``OutputError`` that says what was kept, a Ctrl-C while
     writing an ``Interrupted`` that does; each file is complete or absent."""
     kept: list[str] = []
@@ -108,9 +149,18 @@ def write_outputs(metrics_path: Path | None, metrics: dict | list, rrd: Path | N
                 raise OutputError(f"cannot write the metrics {metrics_path} ("
                                   f"{exc.strerror or exc}); nothing was written") from None
             kept.append(str(metrics_path))
+        if trace_path is not None:
+            result = results[0][1]
+            try:
+                write_table(trace_path, result.trace.to_arrow(controller_units(result)))
+            except OSError as exc:
+                keep = f"; kept {', '.join(kept)}" if kept else ""
+                raise OutputError(f"cannot write the trace {trace_path} ("
+                                  f"{exc.strerror or exc}){keep}") from None
+            kept.append(str(trace_path))
         if rrd is not None or live:
             try:
-                write_recording(rrd, results, live=live)
+                write_recording(rrd, results, live=live, label=label)
             except (OSError, RuntimeError) as exc:
                 reason = getattr(exc, "strerror", None) or " ".join(str(exc).split())[:120]
                 keep = f"; kept {', '.join(kept)}" if kept else ""
@@ -121,6 +171,12 @@ def write_outputs(metrics_path: Path | None, metrics: dict | list, rrd: Path | N
         raise Interrupted(f"interrupted while writing the outputs; {keep}") from None
 
 
+def controller_units(result: RunResult) -> dict[str, str]:
+    """The units of a controller's own columns, from its optional ``record_units()``."""
+    units = getattr(result.experiment.controller, "record_units", None)
+    return {f"ctrl_{k}": v for k, v in units().items()} if callable(units) else {}
+
+
 def _announce(exp: Experiment) -> None:
     laps = f"{exp.laps} laps of " if exp.laps > 1 else ""
     print(f"emrac-sim: running {exp.scenario.name}: {laps}{exp.track.name} "
@@ -128,7 +184,8 @@ def _announce(exp: Experiment) -> None:
           "run and keeps its outputs", file=sys.stderr, flush=True)
 
 
-COLUMNS = (("scenario", "scenario", "{}"), ("controller", "controller", "{}"),
+COLUMNS = (("scenario", "scenario", "{}"), ("track", "track", "{}"),
+           ("controller", "controller", "{}"),
            ("status", "status", "{}"), ("cross_track_rms_m", "ηxt rms m", "{:.4f}"),
            ("cross_track_max_m", "ηxt max m", "{:.4f}"), ("lateral_error_max_m", "ηe max m",
                                                          "{:.4f}"),
@@ -141,13 +198,14 @@ COLUMNS = (("scenario", "scenario", "{}"), ("controller", "controller", "{}"),
 
 
 def print_summary(rows: list[dict], columns=COLUMNS) -> None:
+    texts = sum(1 for _, _, fmt in columns if fmt == "{}") - 1  # left-aligned text columns
     cells = [[label for _, label, _ in columns]]
     for row in rows:
         cells.append(["–" if row[key] is None else fmt.format(row[key])
                       for key, _, fmt in columns])
     widths = [max(len(r[i]) for r in cells) for i in range(len(columns))]
     for n, r in enumerate(cells):
-        print("  ".join(c.rjust(w) if n and i > 2 else c.ljust(w)
+        print("  ".join(c.rjust(w) if n and i > texts else c.ljust(w)
                         for i, (c, w) in enumerate(zip(r, widths, strict=True))))
 
 
@@ -185,16 +243,20 @@ def cmd_robustness(args) -> int:
     nominal = finished.get("gaydon")
     others = [r for name, r in finished.items() if name != "gaydon"]
     diff = steer_max_difference(nominal, others) if nominal and others else None
+    written: list[Path] = []
     if args.rrd is not None or args.live:
         named = [(r.experiment.scenario.name, r) for r in results]
         if args.split:
             for name, r in named:
-                write_outputs(None, [], args.rrd.with_name(f"{args.rrd.stem}-{name}.rrd"),
-                              [(name, r)])
+                path = args.rrd.with_name(f"{args.rrd.stem}-{name}.rrd")
+                write_outputs(None, [], path, [(name, r)], label=run_label(r.experiment))
+                written.append(path)
         else:
             write_outputs(None, [], args.rrd, named, live=args.live)
+            written += [args.rrd] if args.rrd is not None else []
     if args.json:
-        print(json.dumps({"cases": rows, "steer_max_difference_rad": diff}, indent=2))
+        print(json.dumps({"cases": rows, "steer_max_difference_rad": diff,
+                          "recordings": [str(p) for p in written]}, indent=2))
     elif not args.quiet:
         print_summary(rows)
         if diff is None:
@@ -204,5 +266,7 @@ def cmd_robustness(args) -> int:
             compared = ", ".join(sorted(n for n in finished if n != "gaydon"))
             print(f"largest |δf difference| from the nominal run: {diff:.5f} rad "
                   f"({compared})")
+        for path in written:
+            print_paths(recording=path)
     return exit_code_of(r.status for r in results)
 

@@ -12,7 +12,7 @@ from pathlib import Path
 from tracks import InputError
 
 from .cli import exit_code_of
-from .commands import check_live, print_summary, write_outputs
+from .commands import check_live, print_paths, print_summary, write_outputs
 from .controllers import resolve_spec
 from .metrics import compute_metrics
 from .output import check_writable
@@ -21,6 +21,7 @@ from .runner import Experiment, InterruptFlag, run
 from .scenario import known_scenarios, load_scenario
 
 TABLE = (("controller", "controller", "{}"), ("scenario", "scenario", "{}"),
+         ("track", "track", "{}"),
          ("status", "status", "{}"), ("cross_track_rms_m", "ηxt rms m", "{:.4f}"),
          ("cross_track_max_m", "ηxt max m", "{:.4f}"),
          ("steer_rate_rms_rad_s", "δ̇f rms rad/s", "{:.4f}"),
@@ -95,6 +96,6 @@ def cmd_compare(args) -> int:
     elif not args.quiet:
         print_summary(rows, TABLE)
         if args.rrd is not None and ran:
-            print(f"recording: {args.rrd}   (open it with: rerun {args.rrd})")
+            print_paths(recording=args.rrd)
     statuses = [r["status"] for r in rows] + (["interrupted"] if interrupt.hit else [])
     return exit_code_of(statuses)

@@ -78,6 +78,11 @@ def _describe_known() -> str:
     return (", ".join(_REGISTRY) + ", package.module:Class or path/to/file.py:Class")
 
 
+def _error(blame: str, message: str) -> InputError:
+    """Blamed on an option (``--controller``) alone, or on a file's ``controller`` key."""
+    return InputError(blame, message, None if blame.startswith("--c") else "controller")
+
+
 def resolve_spec(spec: str, resolve: Callable[[str], Path], blame: str) -> str:
     """Check a controller spec and return it with a file's path resolved (relative paths
     from the scenario's folder, as other paths in it); the module is imported and the
@@ -86,8 +91,7 @@ def resolve_spec(spec: str, resolve: Callable[[str], Path], blame: str) -> str:
         return spec
     target, colon, attr = spec.rpartition(":")
     if not colon or not target or not attr:
-        raise InputError(blame, f"unknown controller {spec!r}; known: {_describe_known()}",
-                         "controller")
+        raise _error(blame, f"unknown controller {spec!r}; known: {_describe_known()}")
     if _is_file(target):
         spec = f"{resolve(target)}:{attr}"
     controller_class(spec, blame)
@@ -105,20 +109,19 @@ def controller_class(spec: str, blame: str = "controller") -> type:
     module = _import_file(Path(target), blame) if _is_file(target) else \
         _import_module(target, blame)
     if not hasattr(module, attr):
-        raise InputError(blame, f"{target} has no {attr!r}", "controller")
+        raise _error(blame, f"{target} has no {attr!r}")
     cls = getattr(module, attr)
     missing = [m for m in ("reset", "step") if not callable(getattr(cls, m, None))]
     if missing or not callable(cls):
-        raise InputError(blame, f"{spec} is not a controller: it lacks "
-                         f"{' and '.join(m + '()' for m in missing) or 'a constructor'} "
-                         "(a controller has reset() and step(measurement) -> float)",
-                         "controller")
+        raise _error(blame, f"{spec} is not a controller: it lacks "
+                     f"{' and '.join(m + '()' for m in missing) or 'a constructor'} "
+                     "(a controller has reset() and step(measurement) -> float)")
     return cls
 
 
 def _import_file(path: Path, blame: str):
     if not path.is_file():
-        raise InputError(blame, f"no such controller file {path}", "controller")
+        raise _error(blame, f"no such controller file {path}")
     resolved = path.resolve()
     # One module per file, under a name that cannot clash with an installed one.
     name = f"_emrac_controller_{hashlib.sha1(str(resolved).encode()).hexdigest()[:10]}"
@@ -126,15 +129,14 @@ def _import_file(path: Path, blame: str):
         return sys.modules[name]
     loader_spec = importlib.util.spec_from_file_location(name, resolved)
     if loader_spec is None or loader_spec.loader is None:
-        raise InputError(blame, f"cannot import {path} (not a Python file)", "controller")
+        raise _error(blame, f"cannot import {path} (not a Python file)")
     module = importlib.util.module_from_spec(loader_spec)
     sys.modules[name] = module
     try:
         loader_spec.loader.exec_module(module)
     except Exception as exc:
         del sys.modules[name]
-        raise InputError(blame, f"importing {path} failed: {_one_line(exc)}", "controller") \
-            from None
+        raise _error(blame, f"importing {path} failed: {_one_line(exc)}") from None
     return module
 
 
@@ -144,8 +146,7 @@ def _import_module(name: str, blame: str):
     try:
         return importlib.import_module(name)
     except Exception as exc:
-        raise InputError(blame, f"importing {name} failed: {_one_line(exc)}", "controller") \
-            from None
+        raise _error(blame, f"importing {name} failed: {_one_line(exc)}") from None
 
 
 def _one_line(exc: BaseException) -> str:

@@ -56,3 +56,29 @@ def write_json(path: Path, obj) -> None:
             os.fsync(fh.fileno())
 
     atomic_write(path, _write)
+
+
+TABLE_FORMATS = (".parquet", ".csv")
+
+
+def check_table_path(path: Path, option: str) -> Path:
+    """A table output path: writable, and ending in one of ``TABLE_FORMATS``."""
+    if Path(path).suffix.lower() not in TABLE_FORMATS:
+        raise InputError(option, f"expected a file ending in {' or '.join(TABLE_FORMATS)}, "
+                         f"found {path}")
+    return check_writable(path, option)
+
+
+def write_table(path: Path, table) -> None:
+    """A ``pyarrow.Table`` as Parquet (units kept in the schema) or CSV, by the suffix."""
+    def _write(tmp: Path) -> None:
+        if Path(path).suffix.lower() == ".csv":
+            import pyarrow.csv as pacsv
+
+            pacsv.write_csv(table, str(tmp))
+        else:
+            import pyarrow.parquet as pq
+
+            pq.write_table(table, str(tmp))
+
+    atomic_write(path, _write)

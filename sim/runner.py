@@ -121,7 +121,9 @@ class RunResult:
     distance: float
     experiment: Experiment
     gains_within_bounds: bool = True
-    messages: list[str] = field(default_factory=list)
+    messages: list[str] = field(default_factory=list)  # MuJoCo's warnings
+    error: str | None = None  # why a controller_error run ended: the controller and tick
+    started: float = 0.0  # when the run started (s since the epoch)
 
 
 class InterruptFlag:
@@ -367,6 +369,7 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
     isfinite = math.isfinite
     failure = None
     k = 0
+    started = time.time()
     with InterruptFlag() as interrupt:
         if on_start is not None:
             on_start()
@@ -407,12 +410,12 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
     if hasattr(controller, "within_bounds_along") and end.ticks:
         within = controller.within_bounds_along(trace["vx"], trace["ctrl_delta_K"],
                                                 trace["ctrl_delta_KR"], trace["ctrl_KN"])
-    messages = list(end.warnings[:5])
+    error = None
     if end.status == "controller_error":
-        messages.insert(0, f"controller {exp.controller_name!r} {failure} at tick {k} "
-                        f"(t = {k * period:.2f} s)")
+        error = f"controller {exp.controller_name!r} {failure} at tick {k} " \
+            f"(t = {k * period:.2f} s)"
     return RunResult(trace, end.status, wall, end.ticks * period, end.distance, exp, within,
-                     messages)
+                     end.warnings[:5], error, started)
 
 
 def _describe_error(exc: Exception) -> str:

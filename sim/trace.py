@@ -11,13 +11,23 @@ from emrac.interface import record_slices, record_width
 
 from .tyres import RECORDED_FIELDS, WHEELS
 
-# Scalar columns, in the order the runner writes them each tick.
+# Scalar columns, in the order the runner writes them each tick, and their units.
 SCALARS = (
     "time", "s", "x", "y", "z", "yaw", "roll", "pitch", "vx", "vy", "yaw_rate",
     "kappa_des", "kappa_ref", "kappa_driven", "steer_cmd", "steer_applied",
     "cross_track_error", "lateral_offset", "heading_error", "lookahead_offset",
     "speed_des", "lateral_accel", "torque", "mu_fl", "mu_fr", "mu_rl", "mu_rr",
 )
+UNITS = {
+    "time": "s", "s": "m", "x": "m", "y": "m", "z": "m", "yaw": "rad", "roll": "rad",
+    "pitch": "rad", "vx": "m/s", "vy": "m/s", "yaw_rate": "rad/s", "kappa_des": "1/m",
+    "kappa_ref": "1/m", "kappa_driven": "1/m", "steer_cmd": "rad", "steer_applied": "rad",
+    "cross_track_error": "m", "lateral_offset": "m", "heading_error": "rad",
+    "lookahead_offset": "m", "speed_des": "m/s", "lateral_accel": "m/s²", "torque": "N·m",
+    "mu_fl": "", "mu_fr": "", "mu_rl": "", "mu_rr": "",
+    "tyre_fz": "N", "tyre_fx": "N", "tyre_fy": "N", "tyre_my": "N·m", "tyre_kappa": "",
+    "tyre_alpha": "rad",
+}
 
 
 @dataclass
@@ -70,6 +80,36 @@ class Trace:
             out.update({f"tyre_{name}": self.tyres[: self.ticks, :, i]
                         for i, name in enumerate(RECORDED_FIELDS)})
         return out
+
+    def flat_columns(self) -> dict[str, np.ndarray]:
+        """Every column as one-dimensional arrays: a tyre field per wheel
+        (``tyre_fz_fl`` …), a controller array per element (``ctrl_x_0`` …)."""
+        out = {}
+        for name, arr in self.columns().items():
+            if arr.ndim == 1:
+                out[name] = arr
+                continue
+            flat = arr.reshape(len(arr), -1)
+            suffixes = WHEELS if name.startswith("tyre_") else range(flat.shape[1])
+            for i, suffix in enumerate(suffixes):
+                out[f"{name}_{suffix}"] = flat[:, i]
+        return out
+
+    def to_arrow(self, units: dict[str, str] | None = None):
+        """The trace as a ``pyarrow.Table``, one float64 column per flat column; each
+        field's metadata holds its ``unit`` (``units`` adds a controller's own, by column
+        name), the schema's the run's ``meta`` (scenario, track, controller, period)."""
+        import pyarrow as pa
+
+        known = {**UNITS, **(units or {})}
+        fields, arrays = [], []
+        for name, arr in self.flat_columns().items():
+            base = name if name in known else name.rsplit("_", 1)[0]
+            unit = known.get(name, known.get(base, ""))
+            fields.append(pa.field(name, pa.float64(), metadata={"unit": unit}))
+            arrays.append(pa.array(np.ascontiguousarray(arr, dtype=np.float64)))
+        meta = {key: str(value) for key, value in self.meta.items()}
+        return pa.Table.from_arrays(arrays, schema=pa.schema(fields, metadata=meta))
 
     def sha256(self) -> str:
         """A hash of every array's bytes, in a fixed order: equal hashes mean a

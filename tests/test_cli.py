@@ -107,7 +107,8 @@ def test_robustness_json():
                          timeout=300)
     assert out.returncode == 1, out.stderr  # the 15 s limit: every case ends early
     r = json.loads(out.stdout)
-    assert set(r) == {"cases", "steer_max_difference_rad"}
+    assert set(r) == {"cases", "steer_max_difference_rad", "recordings"}
+    assert r["recordings"] == []  # no --rrd: nothing written
     assert [c["scenario"] for c in r["cases"]] == ["gaydon-no-actuator", "gaydon",
                                                    "gaydon-slow-actuator"]
     assert all(c["status"] == "time_limit" for c in r["cases"])

@@ -180,4 +180,6 @@ def test_each_recording_has_its_own_store_id(recorded, tmp_path):
     again = tmp_path / "again.rrd"
     write_recording(again, [("gaydon", result)])
     ids = [RrdReader(p).recordings()[0].recording_id for p in (path, again)]
-    assert ids[0] != ids[1] and all(i.startswith("gaydon-1-") for i in ids)
+    # scenario and override hash (time_limit=30), then the start time and a random tag
+    label = f"gaydon-{result.experiment.scenario.overrides_hash()}-"
+    assert ids[0] != ids[1] and all(i.startswith(label) for i in ids), ids

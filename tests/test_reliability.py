@@ -110,7 +110,8 @@ def test_a_read_only_working_folder_is_refused_before_the_run(tmp_path, capsys,
     assert main(["run", *SHORT]) == 2
     line = _one_line(capsys.readouterr().err)
     assert line.startswith("emrac-sim: error: runs: cannot create the output folder "
-                           "runs/gaydon (Permission denied)")
+                           "runs/gaydon-"), line  # the overrides' hash follows
+    assert "(Permission denied)" in line
     assert list(tmp_path.iterdir()) == []
 
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import re
 import time
 import uuid
 from dataclasses import dataclass
@@ -56,6 +57,20 @@ class RunView:
     lr: float
     wheel_radius: float
     wheel_centre_z: float
+    controller: str = "emrac"
+
+
+def entity_name(text: str) -> str:
+    """A name as one entity path part (letters, digits, ``_``, ``-`` and ``.``)."""
+    return re.sub(r"[^A-Za-z0-9_.-]", "_", text) or "_"
+
+
+def controller_columns(columns: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """A controller's own record columns (``ctrl_<name>``), unless they are EMRAC's, which
+    go to their own entities."""
+    if "ctrl_x" in columns and "ctrl_xm" in columns:
+        return {}
+    return {k[5:]: v for k, v in columns.items() if k.startswith("ctrl_")}
 
 
 def quaternion_xyzw(yaw: np.ndarray, pitch: np.ndarray, roll: np.ndarray) -> np.ndarray:
@@ -171,6 +186,14 @@ def _log_run(rec: rr.RecordingStream, run: RunView, base: str,
         w.series(f"{base}emrac/gains/switching", ticks, t, c["ctrl_KN"], ["KN (rad)"], [PURPLE])
         w.series(f"{base}emrac/switching", ticks, t, np.abs(c["ctrl_phi"]), ["‖φN‖ (rad)"],
                  [PURPLE])
+    # Any other controller's own signals, one entity each.
+    for signal, values in controller_columns(c).items():
+        values = np.asarray(values, dtype=np.float64).reshape(n, -1)
+        names = [signal] if values.shape[1] == 1 else \
+            [f"{signal}[{i}]" for i in range(values.shape[1])]
+        w.series(f"{base}controller/{entity_name(run.controller)}/{entity_name(signal)}",
+                 ticks, t, values, names,
+                 [CASE_COLOURS[i % len(CASE_COLOURS)] for i in range(values.shape[1])])
     tag = f" ({run.name})" if case_colour else ""
     faded = tuple(int(0.55 * v + 0.45 * 255) for v in case_colour) if case_colour else None
     w.series(f"{base}steering", ticks, t, np.stack([c["steer_cmd"], c["steer_applied"]], 1),
@@ -208,11 +231,12 @@ def _overview_eye(track: tracks.Centreline) -> rrb.EyeControls3D:
 
 
 def blueprint(bases: list[str], track: tracks.Centreline | None = None,
-              tyres: bool = False) -> rrb.Blueprint:
+              tyres: bool = False, controller: str | None = None) -> rrb.Blueprint:
     """The thesis-like layout: the 3D view beside tabs of states vs reference model
     (fig. 5.6), path and curvature (5.7), steering and ‖φN‖ (5.8), cross-track error (5.9),
-    the adaptive gains and (plugin tyres) each wheel's load, forces and slips; several runs
-    get a comparison tab with every case overlaid."""
+    the adaptive gains, (plugin tyres) each wheel's load, forces and slips, and (a
+    controller other than EMRAC that records signals, named by ``controller``) its own
+    signals; several runs get a comparison tab with every case overlaid."""
     b = bases[0]
 
     legend = rrb.PlotLegend(corner="LeftTop")
@@ -239,6 +263,9 @@ def blueprint(bases: list[str], track: tracks.Centreline | None = None,
     if tyres:
         tabs.append(rrb.Grid(*[ts(f"/{b}vehicle/tyres/{key}", label.capitalize())
                                for key, _, label, _ in TYRE_SERIES], name="Tyres"))
+    if controller is not None:
+        tabs.append(ts(f"/{b}controller/{entity_name(controller)}",
+                       f"Controller: {controller}"))
     if len(bases) > 1:
         tabs.insert(0, rrb.Vertical(
             ts("/cases", "Cross-track error, all cases",
@@ -273,15 +300,19 @@ def viewer_listening(timeout: float = 0.5) -> bool:
 
 
 def record_runs(runs: list[RunView], path: Path | None = None, live: bool = False,
-                application_id: str = "emrac_testbed") -> None:
+                application_id: str = "emrac_testbed", recording_id: str | None = None
+                ) -> None:
     """Write ``runs`` into one recording: to ``path`` (.rrd, complete or absent: the
-    caller passes a temporary path and renames it) and/or streamed to a running viewer."""
+    caller passes a temporary path and renames it) and/or streamed to a running viewer.
+    ``recording_id`` should be unique per run (two recordings with one id merge in the
+    viewer); by default it is made of the first run's name, the time and a random tag."""
     bases = [""] if len(runs) == 1 else [f"cases/{r.name}/" for r in runs]
-    # unique per recording, so that two recordings opened together never merge
-    recording_id = f"{runs[0].name}-{len(runs)}-{time.strftime('%Y%m%dT%H%M%S')}-" \
-        f"{uuid.uuid4().hex[:8]}"
+    if recording_id is None:
+        recording_id = f"{runs[0].name}-{len(runs)}-{time.strftime('%Y%m%dT%H%M%S')}"
+    recording_id += f"-{uuid.uuid4().hex[:6]}"  # two runs started in one second differ
     rec = rr.RecordingStream(application_id, recording_id=recording_id)
-    bp = blueprint(bases, runs[0].track, tyres="tyre_fz" in runs[0].columns)
+    own = runs[0].controller if controller_columns(runs[0].columns) else None
+    bp = blueprint(bases, runs[0].track, tyres="tyre_fz" in runs[0].columns, controller=own)
     if path is not None:
         rec.save(str(path), default_blueprint=bp)
     if live:
