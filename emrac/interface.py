@@ -1,10 +1,42 @@
-"""The controller interface that EMRAC and the baseline controllers share.
+"""The controller protocol: what EMRAC, the baselines and a user's own controller share.
 
-A simulator (or a test's linear plant) fills a ``Measurement`` each control tick and calls
-``step``; the controller returns the road-wheel angle command. ``record`` lists the
-per-tick values a user wants to plot, as fixed-size arrays or floats; ``record_row`` holds
-the same values packed flat in ``record_shapes`` order (``record_slices`` says where), so
-a runner collects a columnar trace one row per tick.
+A controller is any object with
+
+- ``reset()``: called once before each run;
+- ``step(measurement) -> float``: called once per control period (``settings``'
+  ``simulation.control_period``, 10 ms by default) with a ``Measurement``; it returns the
+  front road-wheel angle command δf,des (rad). The plant's steering actuator then delays
+  and lags it; the plant saturates nothing, so a controller keeps its own limits.
+
+and, optionally,
+
+- ``record_shapes() -> dict[str, tuple]`` and ``record_row``: signals of its own to keep
+  in the trace and the recording (under ``controller/<name>/``). ``record_shapes`` names
+  each signal and its shape (``()`` for a float, ``(n,)`` for an array); ``record_row`` is
+  read right after each ``step`` and holds the values packed flat in that order
+  (``record_slices`` says where each sits), so a runner collects a columnar trace one row
+  per tick without copying;
+- ``record_units() -> dict[str, str]``: their units, for the trace table's schema;
+- ``name``: how tables, folders and recordings call it (default: the class's name);
+- ``needs_front_axle``: False when it never reads ``front_axle_offset`` (one projection a
+  tick less).
+
+A controller that raises, or returns something other than a finite number, ends the run
+with the status ``controller_error``. The simulator (``sim``) builds one from
+``[controller_options]`` and a spec such as ``my_package.module:Class``; see
+``sim.controllers``.
+
+A minimal controller, steering to the path's curvature plus a heading correction::
+
+    class Heading:
+        def __init__(self, gain=0.5, wheelbase=2.8):
+            self.gain, self.wheelbase = gain, wheelbase
+
+        def reset(self):
+            pass
+
+        def step(self, m):
+            return self.wheelbase * m.path_curvature - self.gain * m.heading_error
 """
 
 from __future__ import annotations
@@ -25,7 +57,8 @@ class Measurement:
     is to the left) and ``lookahead_distance`` dla from the rear axle;
     ``front_axle_offset`` the path's offset from the front axle centre along the car's
     lateral axis; ``heading_error`` the car's heading minus the path's (rad);
-    ``path_curvature`` κdes at the car.
+    ``path_curvature`` κdes at the car; ``cross_track_error`` ηxt, the path's offset from
+    the CG along the car's lateral axis (m, positive when the path is to the left).
     """
 
     vx: float = 0.0
@@ -38,6 +71,7 @@ class Measurement:
     front_axle_offset: float = 0.0
     heading_error: float = 0.0
     path_curvature: float = 0.0
+    cross_track_error: float = 0.0
 
 
 def record_slices(shapes: dict[str, tuple[int, ...]]) -> dict[str, slice]:
@@ -55,12 +89,8 @@ def record_width(shapes: dict[str, tuple[int, ...]]) -> int:
 
 
 class Controller(Protocol):
-    """A lateral controller: ``reset`` then ``step`` once per control period."""
-
-    name: str
-    period: float
-    record_row: Sequence[float]
-    needs_front_axle: bool  # whether the runner must measure ``front_axle_offset``
+    """The required part of the protocol: ``reset`` then ``step`` once per control
+    period."""
 
     def reset(self) -> None: ...
 
@@ -68,10 +98,15 @@ class Controller(Protocol):
         """The road-wheel angle command δf,des (rad) for the next period."""
         ...
 
-    def record_shapes(self) -> dict[str, tuple[int, ...]]:
-        """Names and shapes of the values ``record`` returns (``()`` for a float)."""
-        ...
 
-    def record(self) -> dict:
-        """This tick's inspectable values (arrays are views: copy before the next step)."""
+class RecordingController(Controller, Protocol):
+    """A controller with signals of its own (the optional part of the protocol): the
+    built-in controllers are these."""
+
+    name: str
+    record_row: Sequence[float]
+    needs_front_axle: bool  # whether the runner must measure ``front_axle_offset``
+
+    def record_shapes(self) -> dict[str, tuple[int, ...]]:
+        """Names and shapes of the recorded values (``()`` for a float)."""
         ...

@@ -124,7 +124,93 @@ def benchmark(scenario: str = "gaydon", ticks: int = 5000, repeats: int = 3,
     }
 
 
+class HeadingLaw:
+    """δf = L·κdes − kψ·Δψ + kη·ηe,la/dla: the policy the environment benchmark steers
+    with, here as a controller for the closed loop to run the same law."""
+
+    name = "heading-law"
+    needs_front_axle = False
+    wheelbase, heading_gain, offset_gain = 2.8, 0.5, 0.5
+
+    def reset(self) -> None:
+        pass
+
+    def step(self, m) -> float:
+        return self.wheelbase * m.path_curvature - self.heading_gain * m.heading_error + \
+            self.offset_gain * m.lookahead_offset / m.lookahead_distance
+
+
+def gym_benchmark(scenario: str = "gaydon", ticks: int = 5000, repeats: int = 3) -> dict:
+    """Ticks per second of the Gymnasium environment (``gymnasium.make``, its wrappers
+    included) steered by ``HeadingLaw`` on the observation vector, against the closed
+    loop with the scenario's own controller and with the same law, interleaved."""
+    import gymnasium
+    import numpy as np
+
+    from .gym import ENV_ID, OBSERVATION
+
+    names = [name for name, *_ in OBSERVATION]
+    kappa, psi, eta, dla = (names.index(n) for n in (
+        "path_curvature", "heading_error", "lookahead_offset", "lookahead_distance"))
+    law = HeadingLaw()
+    env = gymnasium.make(ENV_ID, scenario=scenario)
+    own = Experiment.build(load_scenario(scenario))
+    same = Experiment.build(load_scenario(scenario), controller=law)
+
+    def env_time() -> float:
+        obs, _ = env.reset()
+        action = np.zeros(1)
+        t0 = time.perf_counter()
+        for _ in range(ticks):
+            action[0] = law.wheelbase * obs[kappa] - law.heading_gain * obs[psi] + \
+                law.offset_gain * obs[eta] / obs[dla]
+            obs, _, terminated, truncated, _ = env.step(action)
+            if terminated or truncated:
+                obs, _ = env.reset()
+        return time.perf_counter() - t0
+
+    def loop_time(exp: Experiment) -> float:
+        timers: dict = {}
+        run(exp, max_ticks=ticks, timers=timers)
+        return timers["wall"] / timers["ticks"] * ticks
+
+    env_time(), loop_time(own), loop_time(same)  # warm-up
+    env_t, own_t, same_t = [], [], []
+    for _ in range(repeats):
+        env_t.append(env_time())
+        own_t.append(loop_time(own))
+        same_t.append(loop_time(same))
+    env.close()
+    med = statistics.median
+    return {
+        "scenario": scenario, "ticks": ticks, "repeats": repeats,
+        "env_ticks_per_s": ticks / med(env_t),
+        "closed_loop_ticks_per_s": ticks / med(own_t),
+        "closed_loop_same_law_ticks_per_s": ticks / med(same_t),
+        "env_ratio_to_closed_loop": med(o / e for o, e in zip(own_t, env_t, strict=True)),
+        "env_ratio_to_same_law": med(o / e for o, e in zip(same_t, env_t, strict=True)),
+    }
+
+
 def cmd_bench(args) -> int:
+    if args.gym:
+        try:
+            import gymnasium  # noqa: F401
+        except ImportError:
+            raise InputError("--gym", "needs gymnasium: pip install -e '.[gym]'") from None
+        r = gym_benchmark(args.scenario, args.ticks, args.repeats)
+        if args.json:
+            print(json.dumps(r, indent=2))
+            return 0
+        print(f"scenario {r['scenario']}, {r['ticks']} ticks, medians of {r['repeats']} "
+              "interleaved repeats")
+        print(f"  {'environment, heading law':32s} {r['env_ticks_per_s']:8.0f} ticks/s")
+        print(f"  {'closed loop, its own controller':32s} {r['closed_loop_ticks_per_s']:8.0f} "
+              f"ticks/s   environment at {r['env_ratio_to_closed_loop']:.2f}×")
+        print(f"  {'closed loop, the heading law':32s} "
+              f"{r['closed_loop_same_law_ticks_per_s']:8.0f} ticks/s   environment at "
+              f"{r['env_ratio_to_same_law']:.2f}×")
+        return 0
     result = benchmark(args.scenario, args.ticks, args.repeats, args.tyre, args.against)
     if args.json:
         print(json.dumps(result, indent=2))

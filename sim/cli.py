@@ -105,6 +105,8 @@ def _parser() -> argparse.ArgumentParser:
                    "scenario's)")
     b.add_argument("--against", choices=TYRE_MODES,
                    help="also time the closed loop with these tyres, in the same run")
+    b.add_argument("--gym", action="store_true",
+                   help="time the Gymnasium environment against the closed loop instead")
     b.add_argument("--json", action="store_true", help="print the figures as JSON")
     return p
 

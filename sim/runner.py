@@ -278,7 +278,7 @@ def tick_loop(exp: Experiment, meas: Measurement, record: Controller | None = No
             meas.vx, meas.vy, meas.yaw_rate, meas.steering = vx, vy, yaw_rate, steering
             meas.reference_curvature, meas.lookahead_offset = kappa_ref, eta_la
             meas.lookahead_distance, meas.heading_error = lr + xi, dpsi
-            meas.path_curvature = kappa_des
+            meas.path_curvature, meas.cross_track_error = kappa_des, cross_track
             # End conditions, judged on this tick's state: said now (a Gymnasium step
             # returns them with the observation), applied once the tick is recorded.
             i = int(s / ds)
