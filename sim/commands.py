@@ -58,11 +58,15 @@ def recording_id(result: RunResult, label: str | None = None) -> str:
 
 def write_recording(path: Path | None, results: list[tuple[str, RunResult]],
                     live: bool = False, label: str | None = None) -> None:
-    """One recording of these runs, written complete to a temporary file and renamed."""
-    from viz import record_runs
+    """One recording of these runs, written complete to a temporary file and renamed.
+    A run may come as its ``RunView`` already (made in a worker process: a RunResult's
+    compiled MuJoCo model does not survive pickling)."""
+    from viz import RunView, record_runs
 
-    views = [run_view(r, name) for name, r in results]
-    rid = recording_id(results[0][1], label if len(results) == 1 else None)
+    views = [r if isinstance(r, RunView) else run_view(r, name) for name, r in results]
+    first = results[0][1]
+    rid = None if isinstance(first, RunView) else \
+        recording_id(first, label if len(results) == 1 else None)
     if path is None:
         record_runs(views, None, live=live, recording_id=rid)
         return

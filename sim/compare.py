@@ -12,7 +12,7 @@ from pathlib import Path
 from tracks import InputError
 
 from .cli import exit_code_of
-from .commands import check_live, print_paths, print_summary, write_outputs
+from .commands import check_live, print_paths, print_summary, run_view, write_outputs
 from .controllers import resolve_spec
 from .metrics import compute_metrics
 from .output import check_writable
@@ -36,9 +36,12 @@ def _split(text: str, option: str) -> list[str]:
 
 
 def _one(scenario: str, controller: str, overrides: list[str], keep_trace: bool):
+    """One run in a worker: its metrics and, for a recording, its view (the run's
+    compiled model stays here: MuJoCo's models do not survive pickling)."""
     result = run(Experiment.build(load_scenario(scenario, overrides), controller=controller))
     metrics = compute_metrics(result)
-    return metrics, (result if keep_trace else None)
+    return metrics, (run_view(result, f"{scenario}-{metrics['controller']}")
+                     if keep_trace else None)
 
 
 def cmd_compare(args) -> int:

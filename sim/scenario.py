@@ -190,8 +190,8 @@ class Scenario:
         give the same digits whatever their order or spelling."""
         if not self.overrides:
             return None
-        latest = dict(self.overrides)  # a key set twice counts once, with its last value
-        text = repr(sorted((key, repr(value)) for key, value in latest.items()))
+        # the checked values (18 and 18.0 are one speed); a key set twice counts once
+        text = repr(sorted((key, repr(self[key])) for key in dict(self.overrides)))
         return hashlib.sha256(text.encode()).hexdigest()[:8]
 
 

@@ -7,10 +7,11 @@ instead, so a key is spelled in one place (here) and its type is known downstrea
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from types import MappingProxyType
+from typing import Any
 
 import tracks
 from emrac import AdaptationGains, DesignWeights, LookAhead, VehicleParams
@@ -65,7 +66,7 @@ class Settings:
     description: str
     laps: int
     controller: str  # a registered name or module:Class / file.py:Class (path resolved)
-    controller_options: MappingProxyType  # keyword arguments for the controller's class
+    controller_options: dict[str, Any]  # keyword arguments for the controller's class
     track: TrackChoice
     speed: tracks.SpeedLimits
     simulation: SimulationSettings
@@ -117,7 +118,7 @@ def _build(v: dict, resolve: Callable[[str], Path], controller: str) -> Settings
     return Settings(
         name=v["name"], description=v["description"], laps=v["laps"],
         controller=controller,
-        controller_options=MappingProxyType(dict(v["controller_options"])),
+        controller_options=copy.deepcopy(v["controller_options"]),
         track=TrackChoice(track_spec, tr["smoothing"], tr["verge"]),
         speed=tracks.SpeedLimits(v_max=sp["v_max"], lateral_accel=sp["lateral_accel"],
                                  accel=sp["accel"], brake=sp["brake"], v_start=sp["v_start"],
