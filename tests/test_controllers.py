@@ -26,7 +26,8 @@ class Heading:
         return {"command": (), "gain": ()}
     def step(self, m):
         self.calls += 1
-        u = 2.8 * m.path_curvature - self.gain * (m.heading_error - m.lookahead_offset / m.lookahead_distance)
+        u = 2.8 * m.path_curvature - self.gain * (
+            m.heading_error - m.lookahead_offset / m.lookahead_distance)
         self.record_row = [u, self.gain]
         return u
 
