@@ -1,5 +1,5 @@
-"""The command line: ``emrac-sim run | robustness | compare | track | identify | tyre |
-bench``.
+"""The command line: ``emrac-sim run | robustness | compare | report | track | identify |
+tyre | bench``.
 
 User errors (``InputError``) are caught here once: one line on stderr, exit code 2, no
 traceback (``--debug`` shows one). Exit codes: 0 finished, 1 a run that ended early (its
@@ -76,6 +76,14 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--jobs", type=int, default=0, help="processes (0: one per core)")
     run_options(c)
 
+    rp = sub.add_parser("report", help="the thesis's figures and claims from saved runs")
+    rp.add_argument("folders", nargs="*", type=Path, metavar="RUN_FOLDER",
+                    help="run folders (metrics.json + trace.parquet); the first is the "
+                         "run the single-run figures show")
+    rp.add_argument("--scenario", action="append", default=[], metavar="NAME",
+                    help="the run folder runs/NAME (repeatable)")
+    rp.add_argument("--out", type=Path, help="where to write (default reports/<first run>)")
+
     t = sub.add_parser("track", help="print a track's figures")
     t.add_argument("track", nargs="?", default="gaydon")
     t.add_argument("--json", action="store_true")
@@ -150,6 +158,7 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
 # Commands that simulate live in their own modules, imported only when run, so that
 # `track` and errors stay quick.
 _COMMANDS = {"run": ("commands", "cmd_run"), "robustness": ("commands", "cmd_robustness"),
+             "report": ("commands", "cmd_report"),
              "compare": ("compare", "cmd_compare"), "bench": ("bench", "cmd_bench")}
 
 

@@ -12,7 +12,7 @@ import numpy as np
 
 from tracks import InputError
 
-from .cli import ROBUSTNESS_CASES, Interrupted, OutputError, exit_code, exit_code_of
+from .cli import EXIT_OK, ROBUSTNESS_CASES, Interrupted, OutputError, exit_code, exit_code_of
 from .metrics import compute_metrics
 from .output import atomic_write, check_table_path, check_writable, write_json, write_table
 from .progress import progress_wanted
@@ -94,11 +94,12 @@ def cmd_run(args) -> int:
         check_table_path(args.trace, "--trace")
     exp = Experiment.build(sc, track_override=args.track, controller=args.controller)
     label = run_label(exp, track=args.track is not None, controller=args.controller is not None)
-    rrd, metrics_path = args.rrd, args.metrics
+    rrd, metrics_path, trace_path = args.rrd, args.metrics, args.trace
     if rrd is None and metrics_path is None and not args.no_record:
         out_dir = Path("runs") / label
         make_folder(out_dir)
         rrd, metrics_path = out_dir / "run.rrd", out_dir / "metrics.json"
+        trace_path = trace_path or out_dir / "trace.parquet"  # what `report` reads
     if args.no_record:
         rrd = None
     result = run(exp, progress=progress_wanted(args.quiet),
@@ -108,12 +109,12 @@ def cmd_run(args) -> int:
         print(f"emrac-sim: {result.error}; the run ended there (status controller_error)",
               file=sys.stderr)
     write_outputs(metrics_path, metrics, rrd, [(sc.name, result)], live=args.live,
-                  label=label, trace_path=args.trace)
+                  label=label, trace_path=trace_path)
     if not args.quiet:
         print_summary([metrics])
         for message in result.messages:
             print(f"  MuJoCo: {message}")
-        print_paths(metrics=metrics_path, recording=rrd, trace=args.trace)
+        print_paths(metrics=metrics_path, trace=trace_path, recording=rrd)
     return exit_code(result.status)
 
 
@@ -236,12 +237,20 @@ def cmd_robustness(args) -> int:
         else:
             check_writable(args.rrd, "--rrd")
     experiments = [Experiment.build(sc) for sc in scenarios]
+    folders = [Path("runs") / run_label(exp) for exp in experiments]
+    make_folder(Path("runs"))  # a case's own folder is made when its run has ended
     results = []
     for exp in experiments:
         results.append(run(exp, progress=progress_wanted(args.quiet)))
         if results[-1].status == "interrupted":
             break
     rows = [compute_metrics(r) for r in results]
+    saved = []  # each case's own run folder, as `run` writes it (what `report` reads)
+    for folder, r, m in zip(folders, results, rows, strict=False):
+        make_folder(folder)
+        write_outputs(folder / "metrics.json", m, None, [(m["scenario"], r)],
+                      trace_path=folder / "trace.parquet")
+        saved.append(folder)
     # The steering comparison counts only runs that finished, against a finished nominal.
     finished = {r.experiment.scenario.name: r for r in results if r.status == "finished"}
     nominal = finished.get("gaydon")
@@ -260,7 +269,8 @@ def cmd_robustness(args) -> int:
             written += [args.rrd] if args.rrd is not None else []
     if args.json:
         print(json.dumps({"cases": rows, "steer_max_difference_rad": diff,
-                          "recordings": [str(p) for p in written]}, indent=2))
+                          "recordings": [str(p) for p in written],
+                          "run_folders": [str(p) for p in saved]}, indent=2))
     elif not args.quiet:
         print_summary(rows)
         if diff is None:
@@ -270,7 +280,22 @@ def cmd_robustness(args) -> int:
             compared = ", ".join(sorted(n for n in finished if n != "gaydon"))
             print(f"largest |δf difference| from the nominal run: {diff:.5f} rad "
                   f"({compared})")
+        for folder in saved:
+            print_paths(run=folder)
         for path in written:
             print_paths(recording=path)
     return exit_code_of(r.status for r in results)
 
+
+
+def cmd_report(args) -> int:
+    from .report import report
+
+    folders = list(args.folders) + [Path("runs") / name for name in args.scenario]
+    if not folders:
+        raise InputError("report", "give run folders (e.g. runs/gaydon) or --scenario NAME")
+    out = args.out or Path("reports") / folders[0].name
+    written = report(folders, out)
+    for path in written:
+        print_paths(**{"figure" if path.suffix == ".png" else "index": path})
+    return EXIT_OK

@@ -79,6 +79,6 @@ def write_table(path: Path, table) -> None:
         else:
             import pyarrow.parquet as pq
 
-            pq.write_table(table, str(tmp))
+            pq.write_table(table, str(tmp), compression="zstd")
 
     atomic_write(path, _write)

@@ -120,7 +120,9 @@ def test_a_trace_path_must_be_a_table_file(tmp_path, capsys):
     assert "--trace: expected a file ending in .parquet or .csv" in capsys.readouterr().err
 
 
-def test_tables_name_the_track_and_commands_print_what_they_wrote(tmp_path, capsys):
+def test_tables_name_the_track_and_commands_print_what_they_wrote(tmp_path, capsys,
+                                                                  monkeypatch):
+    monkeypatch.chdir(tmp_path)
     rrd = tmp_path / "cases.rrd"
     assert main(["compare", "--scenarios", "gaydon", "--controllers", "lqr", "--rrd",
                  str(rrd), "--set", "simulation.time_limit=1"]) == 1

@@ -101,14 +101,17 @@ def test_cli_knows_every_tyre_mode():
     assert CLI_MODES == TYRE_MODES
 
 
-def test_robustness_json():
+def test_robustness_json(tmp_path):
     out = subprocess.run([sys.executable, "-m", "sim", "robustness", "--json", "--set",
                           "simulation.time_limit=15"], capture_output=True, text=True,
-                         timeout=300)
+                         timeout=300, cwd=tmp_path)
     assert out.returncode == 1, out.stderr  # the 15 s limit: every case ends early
     r = json.loads(out.stdout)
-    assert set(r) == {"cases", "steer_max_difference_rad", "recordings"}
-    assert r["recordings"] == []  # no --rrd: nothing written
+    assert set(r) == {"cases", "steer_max_difference_rad", "recordings", "run_folders"}
+    assert r["recordings"] == []  # no --rrd: no recording
+    for folder in r["run_folders"]:  # each case's own folder, for `emrac-sim report`
+        assert (tmp_path / folder / "metrics.json").is_file()
+        assert (tmp_path / folder / "trace.parquet").is_file()
     assert [c["scenario"] for c in r["cases"]] == ["gaydon-no-actuator", "gaydon",
                                                    "gaydon-slow-actuator"]
     assert all(c["status"] == "time_limit" for c in r["cases"])

@@ -152,7 +152,9 @@ def test_an_interrupted_compare_reports_the_runs_that_ended():
     assert "Traceback" not in err
 
 
-def test_an_interrupted_robustness_compares_only_finished_runs(capsys, monkeypatch):
+def test_an_interrupted_robustness_compares_only_finished_runs(capsys, monkeypatch,
+                                                               tmp_path):
+    monkeypatch.chdir(tmp_path)
     real_run = sim.commands.run
     calls = []
 
@@ -166,6 +168,9 @@ def test_an_interrupted_robustness_compares_only_finished_runs(capsys, monkeypat
     assert main(["robustness"]) == 130
     out = capsys.readouterr().out
     assert calls == ["gaydon-no-actuator", "gaydon"]  # it stops at the interrupted case
+    # the two cases that ran keep their folders; the one that never ran has none
+    assert sorted(p.name for p in (tmp_path / "runs").iterdir()) == \
+        ["gaydon", "gaydon-no-actuator"]
     assert "no steering comparison: the nominal run and at least one other case must " \
            "finish (gaydon-no-actuator finished, gaydon interrupted)" in out
     assert "largest |δf difference|" not in out

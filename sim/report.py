@@ -1,0 +1,295 @@
+"""``emrac-sim report``: the thesis's figures (5.3, 5.6–5.9) and the reproduction table
+from saved runs. It reads run folders (``metrics.json`` and ``trace.parquet``, as
+``emrac-sim run`` and ``robustness`` write them) and never steps a simulation."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from tracks import InputError
+
+from .output import atomic_write
+from .reproduction import ROBUSTNESS_CASES, claims
+
+RED, BLUE, ORANGE, GREY, GREEN = "#d62728", "#1f77b4", "#ff7f0e", "#7f7f7f", "#2ca02c"
+CASE_COLOURS = {"gaydon-no-actuator": GREEN, "gaydon": BLUE, "gaydon-slow-actuator": RED}
+OFFSET_MAGNIFICATION = 50.0  # the path inset's lateral offsets, magnified
+STATES = (("vy", "lateral velocity vy (m/s)"), ("rz", "yaw rate rz (rad/s)"),
+          ("eta_e", "lateral error ηe (m)"), ("dpsi", "heading error Δψ (rad)"),
+          ("delta", "actuator state δa (rad)"))
+
+
+@dataclass
+class SavedRun:
+    """A run folder read back: its metrics, trace columns and control period (s)."""
+
+    folder: Path
+    metrics: dict
+    columns: dict[str, np.ndarray]
+    period: float
+
+    @property
+    def name(self) -> str:
+        return self.metrics["scenario"]
+
+    @classmethod
+    def load(cls, folder: Path) -> SavedRun:
+        folder = Path(folder)
+        metrics_path, trace_path = folder / "metrics.json", folder / "trace.parquet"
+        if not folder.is_dir():
+            raise InputError(folder, "no such run folder")
+        if not metrics_path.is_file() or not trace_path.is_file():
+            raise InputError(folder, "no run here: a run folder holds metrics.json and "
+                             "trace.parquet (`emrac-sim run` writes them)")
+        try:
+            metrics = json.loads(metrics_path.read_text(encoding="utf-8"))
+            import pyarrow.parquet as pq
+
+            table = pq.read_table(trace_path)
+        except (OSError, ValueError) as exc:
+            raise InputError(folder, f"cannot read the run ({exc})") from None
+        meta = table.schema.metadata or {}
+        period = float(meta.get(b"control_period", b"0.01"))
+        columns = {name: table.column(name).to_numpy() for name in table.column_names}
+        if "time" not in columns or not isinstance(metrics, dict) or "scenario" not in metrics:
+            raise InputError(folder, "not a run's outputs (no time column or scenario)")
+        return cls(folder, metrics, columns, period)
+
+
+def _figure(rows: int, cols: int = 1, height: float = 2.2, width: float = 10.0):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(rows, cols, figsize=(width, height * rows), squeeze=False,
+                             constrained_layout=True)
+    return fig, axes
+
+
+def _save(fig, path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+    plt.close(fig)
+
+
+def figure_5_3(run: SavedRun, path: Path) -> None:
+    """Desired curvature and speed along the track (and the speed driven)."""
+    c = run.columns
+    fig, ax = _figure(2)
+    ax[0, 0].plot(c["s"], c["kappa_des"], color=GREY)
+    ax[0, 0].set_ylabel("κdes (1/m)")
+    ax[1, 0].plot(c["s"], c["speed_des"], color=GREY, label="desired vdes")
+    ax[1, 0].plot(c["s"], c["vx"], color=BLUE, lw=0.8, label="driven vx")
+    ax[1, 0].set_ylabel("speed (m/s)")
+    ax[1, 0].set_xlabel("distance along the track s (m)")
+    ax[1, 0].legend(loc="lower right")
+    fig.suptitle(f"{run.name}: desired curvature and speed (cf. thesis fig. 5.3)")
+    _save(fig, path)
+
+
+def figure_5_6(run: SavedRun, path: Path) -> bool:
+    """The EMRAC states against the reference model; False when the run has none."""
+    c = run.columns
+    n = sum(f"ctrl_x_{i}" in c for i in range(5))
+    if n == 0 or "ctrl_xm_0" not in c:
+        return False
+    fig, ax = _figure(n, height=1.7)
+    for i, (_, label) in enumerate(STATES[:n]):
+        a = ax[i, 0]
+        a.plot(c["time"], c[f"ctrl_xm_{i}"], color=RED, lw=1.0, label="reference model")
+        a.plot(c["time"], c[f"ctrl_x_{i}"], color=BLUE, lw=0.8, label="vehicle")
+        a.set_ylabel(label, fontsize=8)
+    ax[0, 0].legend(loc="upper right", ncols=2, fontsize=8)
+    ax[-1, 0].set_xlabel("time (s)")
+    fig.suptitle(f"{run.name}: EMRAC states against the reference model (cf. fig. 5.6)")
+    _save(fig, path)
+    return True
+
+
+def desired_path(c: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """The desired path's points beside the car, from the car's position, its offset d
+    and the path's heading ψ − Δψ (the projection each tick)."""
+    heading = c["yaw"] - c["heading_error"]
+    d = c["lateral_offset"]
+    return c["x"] + d * np.sin(heading), c["y"] - d * np.cos(heading)
+
+
+def figure_5_7(run: SavedRun, path: Path) -> None:
+    """(a) the desired and driven path, with the tightest corner enlarged; (b) κdes,
+    κref and the driven κ, with the curvature peak enlarged."""
+    c = run.columns
+    px, py = desired_path(c)
+    fig, ax = _figure(1, 2, height=5.0, width=13.0)
+    a, b = ax[0, 0], ax[0, 1]
+    a.plot(px, py, color=GREY, lw=2.0, label="desired path")
+    a.plot(c["x"], c["y"], color=BLUE, lw=0.8, label="driven path")
+    a.set_aspect("equal", adjustable="datalim")
+    a.set_xlabel("x (m)")
+    a.set_ylabel("y (m)")
+    a.legend(loc="lower left")
+    # The tightest corner, its offsets magnified: centimetres do not show at corner scale.
+    peak = int(np.argmax(np.abs(c["kappa_des"])))
+    window = 40.0  # m around the tightest point
+    gain = OFFSET_MAGNIFICATION
+    inset = a.inset_axes([0.56, 0.56, 0.42, 0.42])
+    inset.plot(px, py, color=GREY, lw=3.0)
+    inset.plot(px + gain * (c["x"] - px), py + gain * (c["y"] - py), color=BLUE, lw=1.0)
+    inset.set_xlim(c["x"][peak] - window, c["x"][peak] + window)
+    inset.set_ylim(c["y"][peak] - window, c["y"][peak] + window)
+    inset.set_aspect("equal")
+    inset.tick_params(labelsize=6)
+    inset.set_title(f"tightest corner, offset ×{gain:g}", fontsize=7)
+    a.indicate_inset_zoom(inset, edgecolor="black")
+    t = c["time"]
+    b.plot(t, c["kappa_des"], color=GREY, lw=2.0, label="κdes")
+    b.plot(t, c["kappa_ref"], color=RED, lw=0.8, label="κref")
+    b.plot(t, c["kappa_driven"], color=BLUE, lw=0.8, label="κ driven, rz/vx")
+    b.set_xlabel("time (s)")
+    b.set_ylabel("curvature (1/m)")
+    b.legend(loc="lower left", fontsize=8)
+    inset = b.inset_axes([0.08, 0.62, 0.35, 0.33])
+    # around the middle of the peak's plateau, on the scale of the peak
+    plateau = np.flatnonzero(np.abs(c["kappa_des"]) >= 0.98 * abs(c["kappa_des"][peak]))
+    middle = int(plateau[len(plateau) // 2])
+    near = slice(max(0, middle - int(4 / run.period)), middle + int(4 / run.period))
+    for key, colour, width in (("kappa_des", GREY, 2.0), ("kappa_ref", RED, 0.8),
+                               ("kappa_driven", BLUE, 0.8)):
+        inset.plot(t[near], c[key][near], color=colour, lw=width)
+    k_peak = c["kappa_des"][peak]
+    inset.set_ylim(sorted((0.7 * k_peak, 1.15 * k_peak)))
+    inset.tick_params(labelsize=6)
+    inset.set_title("curvature peak", fontsize=7)
+    b.indicate_inset_zoom(inset, edgecolor="black")
+    fig.suptitle(f"{run.name}: path and curvature (cf. fig. 5.7)")
+    _save(fig, path)
+
+
+def figure_5_8(run: SavedRun, path: Path) -> None:
+    """The steering command and applied angle, and the switching action ‖φN‖."""
+    c = run.columns
+    fig, ax = _figure(2)
+    ax[0, 0].plot(c["time"], c["steer_cmd"], color=ORANGE, lw=0.8, label="δf commanded")
+    ax[0, 0].plot(c["time"], c["steer_applied"], color=BLUE, lw=0.8, label="δf applied")
+    ax[0, 0].set_ylabel("δf (rad)")
+    ax[0, 0].legend(loc="upper right")
+    if "ctrl_phi" in c:
+        ax[1, 0].plot(c["time"], np.abs(c["ctrl_phi"]), color="#9467bd", lw=0.8)
+    else:
+        ax[1, 0].text(0.5, 0.5, "no switching action in this controller", ha="center",
+                      transform=ax[1, 0].transAxes)
+    ax[1, 0].set_ylabel("‖φN‖ (rad)")
+    ax[1, 0].set_xlabel("time (s)")
+    fig.suptitle(f"{run.name}: steering and switching action (cf. fig. 5.8)")
+    _save(fig, path)
+
+
+def figure_5_9(cases: dict[str, SavedRun], path: Path) -> None:
+    """The three actuator cases: δf and ηxt overlaid, and their differences from the
+    nominal run (so that 'virtually identical' can be seen)."""
+    fig, ax = _figure(2, 2, height=3.0, width=13.0)
+    nominal = cases["gaydon"].columns
+    for name in ROBUSTNESS_CASES:
+        c = cases[name].columns
+        colour = CASE_COLOURS[name]
+        ax[0, 0].plot(c["time"], c["steer_applied"], color=colour, lw=0.8, label=name)
+        ax[1, 0].plot(c["time"], c["cross_track_error"], color=colour, lw=0.8, label=name)
+        if name != "gaydon":
+            n = min(len(c["time"]), len(nominal["time"]))
+            for row, key in ((0, "steer_applied"), (1, "cross_track_error")):
+                ax[row, 1].plot(c["time"][:n], c[key][:n] - nominal[key][:n], color=colour,
+                                lw=0.8, label=f"{name} − gaydon")
+    ax[0, 0].set_ylabel("δf applied (rad)")
+    ax[1, 0].set_ylabel("ηxt (m)")
+    ax[0, 1].set_ylabel("Δδf (rad)")
+    ax[1, 1].set_ylabel("Δηxt (m)")
+    for a in ax[1]:
+        a.set_xlabel("time (s)")
+    for a in ax.ravel():
+        a.legend(loc="upper right", fontsize=7)
+    fig.suptitle("the three actuator cases (cf. fig. 5.9): overlaid, and their differences "
+                 "from the nominal run")
+    _save(fig, path)
+
+
+METRIC_ROWS = (("status", "status", "{}"), ("cross_track_rms_m", "ηxt RMS (m)", "{:.4f}"),
+               ("cross_track_max_m", "ηxt max (m)", "{:.4f}"),
+               ("lateral_error_max_m", "ηe max (m)", "{:.4f}"),
+               ("steer_max_rad", "δf max (rad)", "{:.4f}"),
+               ("steer_rate_rms_rad_s", "δ̇f RMS (rad/s)", "{:.4f}"),
+               ("lateral_accel_max_mps2", "ay max (m/s²)", "{:.2f}"),
+               ("switching_norm_max", "‖φN‖ max (rad)", "{:.4f}"),
+               ("slip_angle_max_rad", "α max (rad)", "{:.4f}"))
+
+
+def report(folders: list[Path], out: Path) -> list[Path]:
+    """Write the figures and ``index.md`` for these run folders into ``out``; the first
+    folder is the run the single-run figures show. Returns the files written."""
+    runs = [SavedRun.load(f) for f in folders]  # every folder checked before drawing
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError("--out", f"cannot create {out} ({exc.strerror or exc})") from None
+    main = runs[0]
+    written = []
+
+    def target(name: str) -> Path:
+        written.append(out / name)
+        return out / name
+
+    figure_5_3(main, target("fig5_3_curvature_speed.png"))
+    if figure_5_6(main, out / "fig5_6_states.png"):
+        written.append(out / "fig5_6_states.png")
+    figure_5_7(main, target("fig5_7_path_curvature.png"))
+    figure_5_8(main, target("fig5_8_steering.png"))
+    by_name = {r.name: r for r in runs}
+    have_cases = all(name in by_name for name in ROBUSTNESS_CASES)
+    if have_cases:
+        figure_5_9({n: by_name[n] for n in ROBUSTNESS_CASES},
+                   target("fig5_9_actuator_cases.png"))
+    cases = {n: by_name[n].columns for n in ROBUSTNESS_CASES} if have_cases else None
+    table = claims(main.columns, main.period, cases)
+    index = out / "index.md"
+    text = _index(runs, main, [p.name for p in written], table, have_cases)
+    atomic_write(index, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+    written.append(index)
+    return written
+
+
+def markdown_cell(text: str) -> str:
+    return text.replace("|", "\\|")
+
+
+def _index(runs: list[SavedRun], main: SavedRun, figures: list[str], table, have_cases) -> str:
+    lines = [f"# Report: {main.name} ({main.metrics.get('track', '?')}, "
+             f"{main.metrics.get('controller', '?')})", "",
+             "Made by `emrac-sim report` from the saved runs " +
+             ", ".join(f"`{r.folder}`" for r in runs) + ".", "", "## Metrics", ""]
+    lines.append("| | " + " | ".join(r.name for r in runs) + " |")
+    lines.append("| --- |" + " --- |" * len(runs))
+    for key, label, fmt in METRIC_ROWS:
+        cells = ["–" if r.metrics.get(key) is None else fmt.format(r.metrics[key])
+                 for r in runs]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    lines += ["", f"## The thesis's claims (§5.4) on {main.name}", "",
+              "| claim | measured | |", "| --- | --- | --- |"]
+    lines += [f"| {c.claim} | {markdown_cell(c.measured)} | {c.mark} |" for c in table]
+    lines += ["", "## Figures", ""]
+    titles = {"fig5_3": "Desired curvature and speed (fig. 5.3)",
+              "fig5_6": "States against the reference model (fig. 5.6)",
+              "fig5_7": "Path and curvature (fig. 5.7)",
+              "fig5_8": "Steering and switching action (fig. 5.8)",
+              "fig5_9": "The three actuator cases (fig. 5.9)"}
+    for name in figures:
+        lines += [f"### {titles[name[:6]]}", "", f"![{titles[name[:6]]}]({name})", ""]
+    if "fig5_6_states.png" not in figures:
+        lines += ["(No fig. 5.6: this controller has no reference model.)", ""]
+    if not have_cases:
+        lines += ["(No fig. 5.9: give the runs of " + ", ".join(ROBUSTNESS_CASES) +
+                  " too, e.g. the folders `emrac-sim robustness` writes.)", ""]
+    return "\n".join(lines)
