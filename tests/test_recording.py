@@ -132,10 +132,20 @@ def test_several_runs_share_one_recording(tmp_path):
                                            ["simulation.time_limit=5"])))
     path = tmp_path / "both.rrd"
     write_recording(path, [("gaydon", a), ("gaydon-slow-actuator", b)])
-    paths = {c.entity_path for c in RrdReader(path).stream()}
+    chunks: dict[str, list] = {}
+    for chunk in RrdReader(path).stream():
+        chunks.setdefault(chunk.entity_path, []).append(chunk)
     for case in ("gaydon", "gaydon-slow-actuator"):
-        assert f"/cases/{case}/steering" in paths
-        assert f"/cases/{case}/world/car" in paths
+        assert f"/cases/{case}/steering" in chunks
+        assert f"/cases/{case}/tracking/cross_track_error" in chunks
+    # the first case in full; the others by what they are compared by, and how far apart
+    assert "/cases/gaydon/world/car" in chunks and "/cases/gaydon/emrac/states/vy" in chunks
+    assert "/cases/gaydon-slow-actuator/world/car" not in chunks
+    assert "/cases/gaydon-slow-actuator/world/track/road" not in chunks  # one track mesh
+    diff = np.array(_column(chunks, "/cases/gaydon-slow-actuator/difference/steering",
+                            "Scalars:scalars"))[:, 0]
+    np.testing.assert_allclose(diff, b.trace["steer_applied"] - a.trace["steer_applied"])
+    assert np.abs(diff).max() > 0  # the slower actuator does change the steering
 
 
 def test_a_failed_write_leaves_no_file(tmp_path, monkeypatch):

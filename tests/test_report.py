@@ -32,8 +32,15 @@ def robustness_runs(tmp_path_factory):
     folder = tmp_path_factory.mktemp("work")
     with pytest.MonkeyPatch.context() as mp:
         mp.chdir(folder)
-        assert main(["robustness", "--quiet"]) == 0
+        assert main(["robustness", "--quiet", "--rrd", str(folder / "cases.rrd")]) == 0
     return folder
+
+
+def test_the_robustness_recording_is_at_most_1_3_single_runs(robustness_runs, tmp_path):
+    single = tmp_path / "gaydon.rrd"
+    assert main(["run", "--quiet", "--rrd", str(single)]) == 0
+    ratio = (robustness_runs / "cases.rrd").stat().st_size / single.stat().st_size
+    assert 1.0 < ratio <= 1.3, ratio
 
 
 def test_report_writes_the_five_figures_and_the_index(robustness_runs, capsys):

@@ -17,6 +17,7 @@ import math
 import re
 import time
 import uuid
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -129,18 +130,100 @@ def _log_track(rec: rr.RecordingStream, base: str, track: tracks.Centreline) -> 
             rr.LineStrips3D([start], colors=[(255, 255, 255)], radii=0.2), static=True)
 
 
+Series = tuple[str, np.ndarray, list[str], list]  # (path, values, names, colours)
+CAR_MARKER = (255, 60, 200)  # a point that keeps its size on screen: the car at any zoom
+
+
+def _series(run: RunView, full: bool = True, case_colour=None) -> Iterator[Series]:
+    """The run's time series, each once: the logging and the plots' axis ranges both read
+    them. ``full`` False keeps what several runs are compared by (steering, ηxt)."""
+    c = run.columns
+    tag = f" ({run.name})" if case_colour else ""
+    if full and "ctrl_x" in c:  # EMRAC states against the reference model
+        x, xm = c["ctrl_x"], c["ctrl_xm"]
+        for i, (key, label) in enumerate(STATES[: x.shape[1]]):
+            yield (f"emrac/states/{key}",
+                   np.stack([xm[:, i], x[:, i], xm[:, i] - x[:, i]], axis=1),
+                   [f"{label}: reference model", f"{label}: vehicle", f"{label}: error"],
+                   [RED, BLUE, ORANGE])
+        k = c["ctrl_K"]
+        yield ("emrac/gains/state", k, [f"K[{key}]" for key, _ in STATES[: k.shape[1]]],
+               [RED, BLUE, GREEN, ORANGE, PURPLE][: k.shape[1]])
+        yield "emrac/gains/reference", c["ctrl_KR"], ["KR (rad·m)"], [BLUE]
+        yield "emrac/gains/switching", c["ctrl_KN"], ["KN (rad)"], [PURPLE]
+        yield "emrac/switching", np.abs(c["ctrl_phi"]), ["‖φN‖ (rad)"], [PURPLE]
+    if full:  # any other controller's own signals, one entity each
+        for signal, values in controller_columns(c).items():
+            values = np.asarray(values, dtype=np.float64).reshape(len(c["time"]), -1)
+            names = [signal] if values.shape[1] == 1 else \
+                [f"{signal}[{i}]" for i in range(values.shape[1])]
+            yield (f"controller/{entity_name(run.controller)}/{entity_name(signal)}", values,
+                   names, [CASE_COLOURS[i % len(CASE_COLOURS)] for i in range(values.shape[1])])
+    faded = tuple(int(0.55 * v + 0.45 * 255) for v in case_colour) if case_colour else None
+    yield ("steering", np.stack([c["steer_cmd"], c["steer_applied"]], 1),
+           [f"δf commanded (rad){tag}", f"δf applied (rad){tag}"],
+           [faded, case_colour] if case_colour else [ORANGE, BLUE])
+    if full:
+        yield ("curvature", np.stack([c["kappa_des"], c["kappa_ref"], c["kappa_driven"]], 1),
+               ["κdes (1/m)", "κref (1/m)", "κ driven, rz/vx (1/m)"], [GREY, RED, BLUE])
+        yield ("speed", np.stack([c["speed_des"], c["vx"]], 1),
+               ["desired speed (m/s)", "speed vx (m/s)"], [GREY, BLUE])
+    yield ("tracking/cross_track_error", c["cross_track_error"], [f"ηxt (m){tag}"],
+           [case_colour or BLUE])
+    if full and "tyre_fz" in c:  # the plugin tyres, per wheel
+        for key, column, label, scale in TYRE_SERIES:
+            yield (f"vehicle/tyres/{key}", scale * c[column],
+                   [f"{label} {wheel}" for wheel in WHEELS], WHEEL_COLOURS)
+
+
+def _differences(run: RunView, reference: RunView, colour) -> Iterator[Series]:
+    """Steering and ηxt minus the first run's, tick by tick: where the cases' curves lie
+    on top of each other, these show how far apart they are."""
+    n = min(len(run.columns["time"]), len(reference.columns["time"]))
+    for key, column, label in (("steering", "steer_applied", "Δδf applied (rad)"),
+                               ("cross_track_error", "cross_track_error", "Δηxt (m)")):
+        values = run.columns[column][:n] - reference.columns[column][:n]
+        yield (f"difference/{key}", values, [f"{label}: {run.name} − {reference.name}"],
+               [colour])
+
+
 def _log_run(rec: rr.RecordingStream, run: RunView, base: str,
-             case_colour: tuple[int, int, int] | None = None) -> None:
+             case_colour: tuple[int, int, int] | None = None, full: bool = True,
+             reference: RunView | None = None) -> None:
     """One run's entities under ``base``. With ``case_colour`` (several runs in one
     recording) the series that the comparison tab overlays carry the run's name and
-    colour, so the cases can be told apart."""
+    colour, so the cases can be told apart; ``full`` False logs only what the cases are
+    compared by (steering, ηxt) and, against ``reference``, their differences from it:
+    their driven paths lie millimetres apart, too close to tell in the 3D views."""
     c = run.columns
     n = len(c["time"])
     ticks = np.arange(n, dtype=np.int64)
     t = np.asarray(c["time"], dtype=np.float64)
     w = _Writer(rec)
     idx = [rr.TimeColumn("tick", sequence=ticks), rr.TimeColumn("sim_time", duration=t)]
-    # The car: pose per tick, body and wheels below it in its frame.
+    colour = case_colour or BLUE
+    if full:
+        # The driven path, one point a tick: the 3D views show it up to the time cursor,
+        # so it grows as the run plays.
+        path_pts = np.stack([c["x"], c["y"], np.full(n, 0.05)], axis=1)
+        rec.log(f"{base}world/car_path", rr.Points3D.from_fields(
+            radii=rr.Radius.ui_points(1.5), colors=[colour]), static=True)
+        rec.send_columns(f"{base}world/car_path", indexes=idx,
+                         columns=rr.Points3D.columns(positions=path_pts))
+        _log_car(rec, run, base, idx, CAR_MARKER)
+    for path, values, names, colours in _series(run, full, case_colour):
+        w.series(f"{base}{path}", ticks, t, values, names, colours)
+    if reference is not None:
+        for path, values, names, colours in _differences(run, reference, colour):
+            w.series(f"{base}{path}", ticks, t, values, names, colours)
+
+
+def _log_car(rec: rr.RecordingStream, run: RunView, base: str, idx: list,
+             marker: tuple[int, int, int]) -> None:
+    """The car: pose per tick, its body, a marker that stays visible at any zoom, and
+    four wheels (the front ones steered)."""
+    c = run.columns
+    n = len(c["time"])
     translation = np.stack([c["x"], c["y"], c["z"]], axis=1)
     quat = quaternion_xyzw(c["yaw"], c["pitch"], c["roll"])
     rec.send_columns(f"{base}world/car", indexes=idx,
@@ -149,6 +232,8 @@ def _log_run(rec: rr.RecordingStream, run: RunView, base: str,
         centers=[[-0.2, 0.0, 0.1], [-0.4, 0.0, 0.6]], half_sizes=[[2.3, 0.9, 0.3],
                                                                  [1.2, 0.8, 0.22]],
         colors=[(190, 30, 30), (60, 70, 80)], fill_mode="solid"), static=True)
+    rec.log(f"{base}world/car/marker", rr.Points3D(
+        [[0.0, 0.0, 2.0]], radii=rr.Radius.ui_points(9.0), colors=[marker]), static=True)
     left, right = _ackermann(c["steer_applied"], run.wheelbase, run.track_width)
     half = 0.5 * run.track_width
     zero = np.zeros(n)
@@ -164,53 +249,45 @@ def _log_run(rec: rr.RecordingStream, run: RunView, base: str,
                                                    axis=[1, 0, 0], angle=math.pi / 2)],
                                                colors=[(20, 20, 20)], fill_mode="solid"),
                 static=True)
-        steer_quat = quaternion_xyzw(angle, zero, zero)
-        rec.send_columns(path, indexes=idx,
-                         columns=rr.Transform3D.columns(quaternion=steer_quat))
-    path_pts = np.stack([c["x"], c["y"], np.full(n, 0.05)], axis=1)
-    rec.log(f"{base}world/car_path", rr.LineStrips3D([path_pts], colors=[BLUE], radii=0.08),
-            static=True)
-    # EMRAC states against the reference model.
-    if "ctrl_x" in c:
-        x, xm = c["ctrl_x"], c["ctrl_xm"]
-        for i, (key, label) in enumerate(STATES[: x.shape[1]]):
-            w.series(f"{base}emrac/states/{key}", ticks, t,
-                     np.stack([xm[:, i], x[:, i], xm[:, i] - x[:, i]], axis=1),
-                     [f"{label}: reference model", f"{label}: vehicle", f"{label}: error"],
-                     [RED, BLUE, ORANGE])
-        k = c["ctrl_K"]
-        w.series(f"{base}emrac/gains/state", ticks, t, k,
-                 [f"K[{key}]" for key, _ in STATES[: k.shape[1]]],
-                 [RED, BLUE, GREEN, ORANGE, PURPLE][: k.shape[1]])
-        w.series(f"{base}emrac/gains/reference", ticks, t, c["ctrl_KR"], ["KR (rad·m)"], [BLUE])
-        w.series(f"{base}emrac/gains/switching", ticks, t, c["ctrl_KN"], ["KN (rad)"], [PURPLE])
-        w.series(f"{base}emrac/switching", ticks, t, np.abs(c["ctrl_phi"]), ["‖φN‖ (rad)"],
-                 [PURPLE])
-    # Any other controller's own signals, one entity each.
-    for signal, values in controller_columns(c).items():
-        values = np.asarray(values, dtype=np.float64).reshape(n, -1)
-        names = [signal] if values.shape[1] == 1 else \
-            [f"{signal}[{i}]" for i in range(values.shape[1])]
-        w.series(f"{base}controller/{entity_name(run.controller)}/{entity_name(signal)}",
-                 ticks, t, values, names,
-                 [CASE_COLOURS[i % len(CASE_COLOURS)] for i in range(values.shape[1])])
-    tag = f" ({run.name})" if case_colour else ""
-    faded = tuple(int(0.55 * v + 0.45 * 255) for v in case_colour) if case_colour else None
-    w.series(f"{base}steering", ticks, t, np.stack([c["steer_cmd"], c["steer_applied"]], 1),
-             [f"δf commanded (rad){tag}", f"δf applied (rad){tag}"],
-             [faded, case_colour] if case_colour else [ORANGE, BLUE])
-    w.series(f"{base}curvature", ticks, t,
-             np.stack([c["kappa_des"], c["kappa_ref"], c["kappa_driven"]], 1),
-             ["κdes (1/m)", "κref (1/m)", "κ driven, rz/vx (1/m)"], [GREY, RED, BLUE])
-    w.series(f"{base}speed", ticks, t, np.stack([c["speed_des"], c["vx"]], 1),
-             ["desired speed (m/s)", "speed vx (m/s)"], [GREY, BLUE])
-    w.series(f"{base}tracking/cross_track_error", ticks, t, c["cross_track_error"],
-             [f"ηxt (m){tag}"], [case_colour or BLUE])
-    # The plugin tyres, per wheel.
-    if "tyre_fz" in c:
-        for key, column, label, scale in TYRE_SERIES:
-            w.series(f"{base}vehicle/tyres/{key}", ticks, t, scale * c[column],
-                     [f"{label} {wheel}" for wheel in WHEELS], WHEEL_COLOURS)
+        if name.startswith("wheel_f"):  # the rear wheels never steer: no rows for them
+            steer_quat = quaternion_xyzw(angle, zero, zero)
+            rec.send_columns(path, indexes=idx,
+                             columns=rr.Transform3D.columns(quaternion=steer_quat))
+
+
+def series_ranges(runs: list[RunView], bases: list[str]) -> dict[str, tuple[float, float]]:
+    """Each time series' value range (entity path → (low, high)) over every run: the
+    plots' y axes are set from these, with room above the data for the legend."""
+    out: dict[str, tuple[float, float]] = {}
+    for index, (run, base) in enumerate(zip(runs, bases, strict=True)):
+        items = list(_series(run, full=index == 0, case_colour=None))
+        if index:
+            items += list(_differences(run, runs[0], None))
+        for path, values, _, _ in items:
+            finite = np.asarray(values, dtype=float)
+            finite = finite[np.isfinite(finite)]
+            if not finite.size:
+                continue
+            lo, hi = float(finite.min()), float(finite.max())
+            key = f"/{base}{path}"
+            if key in out:
+                lo, hi = min(lo, out[key][0]), max(hi, out[key][1])
+            out[key] = (lo, hi)
+    return out
+
+
+LEGEND_ROOM = 0.4  # the top share of a plot's height kept free for its legend
+
+
+def _axis(ranges: dict[str, tuple[float, float]], paths: list[str]) -> rrb.ScalarAxis | None:
+    """A y axis spanning these entities' data in the lower part of the plot, leaving
+    the top ``LEGEND_ROOM`` for the legend (which sits in the top-left corner)."""
+    spans = [ranges[p] for p in paths if p in ranges]
+    if not spans:
+        return None
+    lo, hi = min(s[0] for s in spans), max(s[1] for s in spans)
+    span = hi - lo if hi > lo else max(abs(hi), 1e-6)
+    return rrb.ScalarAxis(range=(lo - 0.05 * span, hi + LEGEND_ROOM / (1 - LEGEND_ROOM) * span))
 
 
 # Time series show the whole run on load: all of its data (both timelines) on an x axis
@@ -230,19 +307,42 @@ def _overview_eye(track: tracks.Centreline) -> rrb.EyeControls3D:
                              look_target=[cx, cy, 0.0], eye_up=[0.0, 0.0, 1.0])
 
 
-def blueprint(bases: list[str], track: tracks.Centreline | None = None,
-              tyres: bool = False, controller: str | None = None) -> rrb.Blueprint:
-    """The thesis-like layout: the 3D view beside tabs of states vs reference model
-    (fig. 5.6), path and curvature (5.7), steering and ‖φN‖ (5.8), cross-track error (5.9),
-    the adaptive gains, (plugin tyres) each wheel's load, forces and slips, and (a
-    controller other than EMRAC that records signals, named by ``controller``) its own
-    signals; several runs get a comparison tab with every case overlaid."""
-    b = bases[0]
+def _corner_eye(track: tracks.Centreline) -> rrb.EyeControls3D:
+    """A camera straight above the track's tightest point, 80 m up."""
+    i = int(np.argmax(np.abs(track.curvature)))
+    x, y = float(track.x[i]), float(track.y[i])
+    return rrb.EyeControls3D(position=[x, y - 1.0, 80.0], look_target=[x, y, 0.0],
+                             eye_up=[0.0, 0.0, 1.0])
 
+
+# The 3D views show temporal data from the start up to the time cursor: the driven path
+# grows as the run plays (transforms, the car's pose, always show the cursor's).
+SO_FAR = [rrb.VisibleTimeRange(timeline, start=rrb.TimeRangeBoundary.infinite(),
+                               end=rrb.TimeRangeBoundary.cursor_relative())
+          for timeline in ("sim_time", "tick")]
+
+
+def blueprint(bases: list[str], track: tracks.Centreline | None = None,
+              tyres: bool = False, controller: str | None = None,
+              ranges: dict[str, tuple[float, float]] | None = None,
+              names: list[str] | None = None) -> rrb.Blueprint:
+    """The thesis-like layout: the 3D view beside tabs of states vs reference model
+    (fig. 5.6), path and curvature (5.7, with the tightest corner seen from above),
+    steering and ‖φN‖ (5.8), cross-track error (5.9), the adaptive gains, (plugin tyres)
+    each wheel's load, forces and slips, and (a controller other than EMRAC that records
+    signals, named by ``controller``) its own signals; several runs (``names``) get a
+    comparison tab with every case overlaid and their differences from the first.
+    ``ranges`` (``series_ranges``) set each plot's y axis so that its legend sits above
+    the data."""
+    b = bases[0]
+    ranges = ranges or {}
     legend = rrb.PlotLegend(corner="LeftTop")
 
     def ts(origin: str, name: str, contents: list[str] | None = None) -> rrb.TimeSeriesView:
         extra = {} if contents is None else {"contents": contents}
+        axis = _axis(ranges, contents or [origin])
+        if axis is not None:
+            extra["axis_y"] = axis
         return rrb.TimeSeriesView(origin=origin, name=name, plot_legend=legend,
                                   time_ranges=WHOLE_RUN, axis_x=WHOLE_AXIS, **extra)
 
@@ -250,7 +350,9 @@ def blueprint(bases: list[str], track: tracks.Centreline | None = None,
                       name="States vs reference model")
     tabs = [
         states,
-        rrb.Vertical(rrb.Spatial3DView(origin=f"/{b}world", name="Path"),
+        rrb.Vertical(rrb.Spatial3DView(origin=f"/{b}world", name="Tightest corner, from above",
+                                       eye_controls=_corner_eye(track) if track else None,
+                                       time_ranges=SO_FAR),
                      ts(f"/{b}curvature", "Curvature"), name="Path and curvature"),
         rrb.Vertical(ts(f"/{b}steering", "Steering δf"),
                      ts(f"/{b}emrac/switching", "‖φN‖"), name="Steering and ‖φN‖"),
@@ -267,18 +369,25 @@ def blueprint(bases: list[str], track: tracks.Centreline | None = None,
         tabs.append(ts(f"/{b}controller/{entity_name(controller)}",
                        f"Controller: {controller}"))
     if len(bases) > 1:
-        tabs.insert(0, rrb.Vertical(
-            ts("/cases", "Cross-track error, all cases",
+        first = (names or ["the first case"])[0]
+        others = bases[1:]
+        tabs.insert(0, rrb.Grid(
+            ts("/cases", "Cross-track error ηxt, all cases",
                [f"/{p}tracking/cross_track_error" for p in bases]),
             ts("/cases", "Steering δf, all cases", [f"/{p}steering" for p in bases]),
-            name="Compare cases"))
+            ts("/cases", f"Δηxt from {first}",
+               [f"/{p}difference/cross_track_error" for p in others]),
+            ts("/cases", f"Δδf from {first}", [f"/{p}difference/steering" for p in others]),
+            grid_columns=2, name="Compare cases"))
     world = f"/{b}world" if len(bases) == 1 else "/"
     overview = rrb.Spatial3DView(origin=world, name="Track",
-                                 eye_controls=_overview_eye(track) if track else None)
+                                 eye_controls=_overview_eye(track) if track else None,
+                                 time_ranges=SO_FAR)
     chase = rrb.Spatial3DView(origin=world, name="Car (follows the car)",
                               eye_controls=rrb.EyeControls3D(
                                   tracking_entity=f"/{b}world/car", position=[-25, -15, 14],
-                                  look_target=[0.0, 0.0, 0.0], eye_up=[0.0, 0.0, 1.0]))
+                                  look_target=[0.0, 0.0, 0.0], eye_up=[0.0, 0.0, 1.0]),
+                              time_ranges=SO_FAR)
     return rrb.Blueprint(
         rrb.Horizontal(rrb.Vertical(overview, chase), rrb.Tabs(*tabs), column_shares=[2, 3]),
         rrb.TimePanel(timeline="sim_time", state="collapsed"), collapse_panels=True)
@@ -312,7 +421,8 @@ def record_runs(runs: list[RunView], path: Path | None = None, live: bool = Fals
     recording_id += f"-{uuid.uuid4().hex[:6]}"  # two runs started in one second differ
     rec = rr.RecordingStream(application_id, recording_id=recording_id)
     own = runs[0].controller if controller_columns(runs[0].columns) else None
-    bp = blueprint(bases, runs[0].track, tyres="tyre_fz" in runs[0].columns, controller=own)
+    bp = blueprint(bases, runs[0].track, tyres="tyre_fz" in runs[0].columns, controller=own,
+                   ranges=series_ranges(runs, bases), names=[r.name for r in runs])
     if path is not None:
         rec.save(str(path), default_blueprint=bp)
     if live:
@@ -326,6 +436,8 @@ def record_runs(runs: list[RunView], path: Path | None = None, live: bool = Fals
             _log_track(rec, base, run.track)
             logged_tracks.add(geometry)
         colour = CASE_COLOURS[index % len(CASE_COLOURS)] if len(runs) > 1 else None
-        _log_run(rec, run, base, colour)
+        # several runs: the first in full, the others by what they are compared by
+        _log_run(rec, run, base, colour, full=index == 0,
+                 reference=runs[0] if index else None)
     rec.flush(timeout_sec=60.0 if live else 1e38)
     rec.disconnect()
