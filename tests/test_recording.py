@@ -14,7 +14,7 @@ import rerun.blueprint as rrb
 from rerun.chunk import RrdReader
 
 import tracks
-from sim.commands import write_recording
+from sim.commands import run_view, write_recording
 from sim.runner import Experiment, run
 from sim.scenario import load_scenario
 
@@ -193,3 +193,50 @@ def test_each_recording_has_its_own_store_id(recorded, tmp_path):
     # scenario and override hash (time_limit=30), then the start time and a random tag
     label = f"gaydon-{result.experiment.scenario.overrides_hash()}-"
     assert ids[0] != ids[1] and all(i.startswith(label) for i in ids), ids
+
+
+def _spatial_views(container):
+    for item in getattr(container, "contents", ()):
+        if isinstance(item, rrb.Spatial3DView):
+            yield item
+        elif not isinstance(item, rrb.TimeSeriesView):
+            yield from _spatial_views(item)
+
+
+def test_the_3d_views_show_the_driven_path_up_to_the_cursor(recorded):
+    from viz.recorder import blueprint
+
+    result, _, chunks = recorded
+    views = list(_spatial_views(blueprint([""], tracks.gaydon()).root_container))
+    assert {v.name for v in views} == {"Track", "Car (follows the car)",
+                                       "Tightest corner, from above"}
+    for view in views:  # from the start to the cursor: the path grows as the run plays
+        ranges = view.properties["VisibleTimeRanges"].ranges.as_arrow_array().to_pylist()
+        assert {r["timeline"] for r in ranges} == {"sim_time", "tick"}
+        assert all(r["range"] == {"start": None, "end": 0} for r in ranges), view.name
+    # the path is one point a tick (not one static line), the marker a static point
+    points = np.array(_column(chunks, "/world/car_path", "Points3D:positions"))
+    assert points.shape == (result.trace.ticks, 1, 3)
+    points = points[:, 0]
+    np.testing.assert_allclose(points[:, 0], result.trace["x"], atol=1e-3)
+    assert "/world/car/marker" in chunks and all(c.is_static for c in chunks["/world/car/marker"])
+
+
+def test_legends_sit_above_the_data(recorded):
+    from viz.recorder import LEGEND_ROOM, blueprint, series_ranges
+
+    result, _, _ = recorded
+    view_run = run_view(result, "gaydon")
+    ranges = series_ranges([view_run], [""])
+    views = {v.name: v for v in _views(blueprint([""], tracks.gaydon(), tyres=True,
+                                                  ranges=ranges).root_container)}
+    for name, origin in (("Steering δf", "/steering"), ("Cross-track error ηxt",
+                                                         "/tracking/cross_track_error"),
+                         ("lateral error ηe (m)", "/emrac/states/eta_e")):
+        (lo, hi), = views[name].properties["ScalarAxis"].range.as_arrow_array().to_pylist()
+        data_lo, data_hi = ranges[origin]
+        assert lo < data_lo and hi > data_hi
+        # the top LEGEND_ROOM of the plot is free of data: the legend's corner
+        assert (hi - data_hi) / (hi - lo) >= LEGEND_ROOM - 0.05, name
+    steer = result.trace["steer_applied"]
+    assert ranges["/steering"][0] <= steer.min() and ranges["/steering"][1] >= steer.max()
