@@ -1,5 +1,5 @@
-"""The command line: ``emrac-sim run | robustness | compare | report | track | identify |
-tyre | bench``.
+"""The command line: ``emrac-sim run | robustness | compare | report | sweep | map | track |
+identify | tyre | bench``.
 
 User errors (``InputError``) are caught here once: one line on stderr, exit code 2, no
 traceback (``--debug`` shows one). Exit codes: 0 finished, 1 a run that ended early (its
@@ -84,6 +84,32 @@ def _parser() -> argparse.ArgumentParser:
                     help="the run folder runs/NAME (repeatable)")
     rp.add_argument("--out", type=Path, help="where to write (default reports/<first run>)")
 
+    sw = sub.add_parser("sweep", help="many runs over a grid or a sample, into one table")
+    sw.add_argument("spec", type=Path, help="the sweep's SPEC.toml (see sim/sweeps/)")
+    sw.add_argument("--backend", choices=("local", "ray"), default="local")
+    sw.add_argument("--address", help="a Ray cluster's address (default: a local Ray)")
+    sw.add_argument("--jobs", type=int, help="local processes (default: one per core)")
+    sw.add_argument("--out", type=Path, help="output folder (default sweeps/<spec name>)")
+    sw.add_argument("--resume", action="store_true",
+                    help="skip the cases already in the table")
+    sw.add_argument("--keep-traces", action="store_true",
+                    help="write each case's trace to OUT/traces/")
+    sw.add_argument("--rrd-cases", metavar="FILTER",
+                    help="record these cases to OUT/recordings/: all, failed, or KEY=VALUE")
+    sw.add_argument("--plot", action="store_true", help="draw the maps of a two-axis sweep")
+    sw.add_argument("--bench", action="store_true",
+                    help="time the cases one after another, then as a sweep; write no table")
+    sw.add_argument("--json", action="store_true")
+    sw.add_argument("--quiet", action="store_true")
+
+    mp = sub.add_parser("map", help="envelope maps of a sweep's table")
+    mp.add_argument("table", type=Path, help="a sweep's results.parquet")
+    mp.add_argument("--x", required=True, help="the swept key along x")
+    mp.add_argument("--y", required=True, help="the swept key along y")
+    mp.add_argument("--metric", default="cross_track_rms_m")
+    mp.add_argument("--controllers", help="comma-separated (default: all in the table)")
+    mp.add_argument("--png", type=Path, help="the figure (default beside the table)")
+
     t = sub.add_parser("track", help="print a track's figures")
     t.add_argument("track", nargs="?", default="gaydon")
     t.add_argument("--json", action="store_true")
@@ -158,7 +184,8 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
 # Commands that simulate live in their own modules, imported only when run, so that
 # `track` and errors stay quick.
 _COMMANDS = {"run": ("commands", "cmd_run"), "robustness": ("commands", "cmd_robustness"),
-             "report": ("commands", "cmd_report"),
+             "report": ("commands", "cmd_report"), "sweep": ("sweep_command", "cmd_sweep"),
+             "map": ("sweep_command", "cmd_map"),
              "compare": ("compare", "cmd_compare"), "bench": ("bench", "cmd_bench")}
 
 

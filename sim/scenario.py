@@ -114,6 +114,7 @@ SCHEMA: dict[str, Any] = {
         "lr": _pos(1.6, "m", 20.0),
         "cornering_stiffness_front": _pos(140e3, "N/rad", 1e7),
         "cornering_stiffness_rear": _pos(140e3, "N/rad", 1e7),
+        "cornering_stiffness_scale": _pos(1.0, "", 100.0),
         "actuator_model": Field("str", "lag", choices=ACTUATOR_MODELS),
         "actuator_time_constant": Field("float", 0.1, 0.0, 1.0, unit="s"),
         "steer_limit": Field("float", 0.5, 0.0, 1.5, lo_open=True, unit="rad"),

@@ -107,8 +107,10 @@ def _build(v: dict, resolve: Callable[[str], Path], controller: str) -> Settings
         tyres=TyreSettings(v["tyres"]["mode"], path_or_none(v["tyres"]["params_file"])))
     vehicle = VehicleParams(
         mass=cm["mass"], yaw_inertia=cm["yaw_inertia"], lf=cm["lf"], lr=cm["lr"],
-        cornering_stiffness_front=cm["cornering_stiffness_front"],
-        cornering_stiffness_rear=cm["cornering_stiffness_rear"],
+        # the scale is a mismatch knob: both stiffnesses move together
+        cornering_stiffness_front=cm["cornering_stiffness_front"]
+        * cm["cornering_stiffness_scale"],
+        cornering_stiffness_rear=cm["cornering_stiffness_rear"] * cm["cornering_stiffness_scale"],
         # the ideal actuator drops the state, so its time constant means nothing
         actuator_time_constant=cm["actuator_time_constant"]
         if cm["actuator_model"] != "none" else 0.0,
