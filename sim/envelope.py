@@ -92,6 +92,11 @@ def draw_maps(rows: list[dict], x: str, y: str, metric: str = "cross_track_rms_m
     if len(panels) >= 2:
         difference = MapPanel(f"{controllers[0]} − {controllers[1]}",
                               panels[0].values - panels[1].values)
+        # where one finished and the other did not, the difference panel says which
+        a, b = (np.isfinite(p.values) for p in panels[:2])
+        for j, i in zip(*np.nonzero(a != b), strict=True):
+            alone = controllers[0] if a[j, i] else controllers[1]
+            difference.failed[(int(i), int(j))] = f"only {alone}"
     if png is not None:
         atomic_write(png, lambda tmp: _draw(panels, difference, xs, ys, x, y, metric, tmp))
     return panels + ([difference] if difference is not None else [])
@@ -125,8 +130,9 @@ def _draw(panels, difference, xs, ys, x, y, metric, path: Path) -> None:
             image = ax.imshow(panel.values, origin="lower", cmap="viridis", vmin=vmin,
                               vmax=vmax, aspect="auto")
         for (i, j), status in panel.failed.items():
-            ax.add_patch(Rectangle((i - 0.5, j - 0.5), 1, 1, facecolor="#dddddd",
-                                   edgecolor="#aa0000", hatch="///", lw=0.5))
+            if not is_diff:
+                ax.add_patch(Rectangle((i - 0.5, j - 0.5), 1, 1, facecolor="#dddddd",
+                                       edgecolor="#aa0000", hatch="///", lw=0.5))
             ax.text(i, j, SHORT_STATUS.get(status, status), ha="center", va="center",
                     fontsize=8, color="#aa0000", weight="bold")
         for (a, b) in panel.boundary:
@@ -141,7 +147,9 @@ def _draw(panels, difference, xs, ys, x, y, metric, path: Path) -> None:
         ax.set_xlabel(x)
         ax.set_ylabel(y)
         ax.set_title(panel.controller if not is_diff else f"difference: {panel.controller}")
-        fig.colorbar(image, ax=ax, shrink=0.8, label=metric)
+        bar = fig.colorbar(image, ax=ax, shrink=0.8, label=metric)
+        bar.formatter.set_useOffset(False)  # nearly equal values: no "1e-6 + 3.9e-2" axis
+        bar.update_ticks()
     fig.suptitle(f"{metric} over {x} × {y}; hatched: did not finish (status), black line: "
                  "the finish/fail boundary", fontsize=9)
     fig.savefig(path, dpi=110, format="png")

@@ -14,7 +14,8 @@ def progress_wanted(quiet: bool) -> bool:
 
 class Progress:
     """``update(done)`` redraws at most four times a second, from ``delay`` seconds on;
-    with ``unit`` it counts (``3/12 runs``), otherwise it shows a percentage."""
+    with ``unit`` it counts (``3/12 runs``) and estimates the time left, otherwise it shows
+    a percentage."""
 
     def __init__(self, total: float, enabled: bool, delay: float = 2.0, unit: str = ""):
         self.total, self.enabled, self.unit = total, enabled, unit
@@ -30,8 +31,10 @@ class Progress:
         frac = min(done / self.total, 1.0) if self.total > 0 else 1.0
         amount = f"{done:.0f}/{self.total:.0f} {self.unit}" if self.unit \
             else f"{100 * frac:5.1f}%"
-        sys.stderr.write(f"\r  [{'#' * int(30 * frac):<30}] {amount}  "
-                         f"{now - self.start:5.1f} s")
+        elapsed = now - self.start
+        eta = f", ETA {elapsed * (self.total - done) / done:5.0f} s" \
+            if self.unit and 0 < done < self.total else ""
+        sys.stderr.write(f"\r  [{'#' * int(30 * frac):<30}] {amount}  {elapsed:5.1f} s{eta}")
         sys.stderr.flush()
 
     def close(self) -> None:

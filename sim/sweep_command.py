@@ -11,7 +11,7 @@ from pathlib import Path
 from tracks import InputError
 
 from .cli import EXIT_INTERRUPTED, EXIT_OK, Interrupted
-from .output import write_table
+from .output import check_writable, write_table
 from .progress import Progress, progress_wanted
 from .runner import InterruptFlag
 from .sweep import Case, case_key, check_filter, iter_local, iter_ray, load_spec, run_case
@@ -164,8 +164,9 @@ def _print_summary(s: dict) -> None:
 
 
 def _bench(args, spec, cases: list[Case], jobs: int) -> int:
-    """The cases one after another in this process, then on the backend: cases per
-    second of each, and the share of the workers' time not spent in cases."""
+    """The cases one after another in this process, then as a sweep on the backend (its
+    table written too): cases per second of each, and the sweep's overhead, the share of
+    its workers' wall time not spent in cases (spawning, pickling, waiting, the table)."""
     t0 = time.perf_counter()
     sequential = [run_case(spec.scenario, c)["row"] for c in cases]
     seq_wall = time.perf_counter() - t0
@@ -178,6 +179,10 @@ def _bench(args, spec, cases: list[Case], jobs: int) -> int:
         if args.backend == "local" else \
         iter_ray(spec.scenario, cases, args.address, None, None, _Never())
     pooled = [r["row"] for r in it]
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:  # the table's write counts as overhead too
+        write_table(Path(tmp) / "results.parquet", _table(pooled, spec.keys))
     pool_wall = time.perf_counter() - t0
     busy = sum(r["case_wall_s"] for r in pooled)
     same = {(r["case"], r.get("trace_sha256")) for r in sequential} == \
@@ -187,7 +192,6 @@ def _bench(args, spec, cases: list[Case], jobs: int) -> int:
               "sweep_cases_per_s": len(cases) / pool_wall,
               "speedup": seq_wall / pool_wall,
               "overhead": max(0.0, 1.0 - busy / (min(jobs, len(cases)) * pool_wall)),
-              "imbalance_free_overhead": max(0.0, 1.0 - busy / jobs / pool_wall),
               "same_trace_hashes": same}
     if args.json:
         print(json.dumps(result, indent=2))
@@ -219,7 +223,8 @@ def cmd_map(args) -> int:
     rows = _read_rows(args.table)
     controllers = [c.strip() for c in args.controllers.split(",")] if args.controllers \
         else None
-    png = args.png or args.table.with_name(f"map-{args.x}-{args.y}.png")
+    png = check_writable(args.png or args.table.with_name(f"map-{args.x}-{args.y}.png"),
+                         "--png")
     draw_maps(rows, args.x, args.y, args.metric, controllers, png)
     print(f"map:       {png}")
     return EXIT_OK

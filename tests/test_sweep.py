@@ -191,6 +191,12 @@ def test_map_of_the_six_case_table(six, capsys):
     assert np.isfinite(difference.values[0, 0]) and np.isnan(difference.values[0, 1])
 
 
+def test_map_refuses_a_png_in_a_missing_folder(six, capsys, tmp_path):
+    assert main(["map", str(six / "local" / "results.parquet"), "--x", "steering.delay",
+                 "--y", "friction.mu", "--png", str(tmp_path / "no" / "map.png")]) == 2
+    assert "--png: the folder" in capsys.readouterr().err
+
+
 def test_map_names_a_missing_column(six, capsys):
     assert main(["map", str(six / "local" / "results.parquet"), "--x", "speed.v_max",
                  "--y", "friction.mu"]) == 2
