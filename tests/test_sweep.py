@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 import textwrap
@@ -202,3 +203,25 @@ def test_map_names_a_missing_column(six, capsys):
                  "--y", "friction.mu"]) == 2
     err = capsys.readouterr().err
     assert "--x: the table has no column 'speed.v_max'" in err and "steering.delay" in err
+
+
+def test_a_crashed_case_is_an_error_row_and_the_sweep_goes_on(six, capsys, monkeypatch):
+    import sim.runner
+
+    monkeypatch.chdir(six)
+    real = sim.runner.run
+
+    def crash_at_long_delays(exp, **kwargs):
+        if exp.settings.scene.steering.delay > 0.5:
+            raise MemoryError("simulated crash")
+        return real(exp, **kwargs)
+
+    monkeypatch.setattr(sim.runner, "run", crash_at_long_delays)  # the forked workers too
+    assert main(["sweep", "six.toml", "--out", "crash", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    rows = _rows(six / "crash" / "results.parquet")
+    assert len(rows) == 6 and summary["failed"].get("error") == 2
+    crashed = [r for r in rows if r["status"] == "error"]
+    assert [r["steering.delay"] for r in crashed] == [0.6, 0.6]
+    assert all(r["error"] == "MemoryError: simulated crash" for r in crashed)
+    assert rows[0]["status"] == "finished"
