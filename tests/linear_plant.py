@@ -46,7 +46,9 @@ def corner_profile(straight=200.0, corner=150.0, kappa=0.01, ramp=40.0, repeats=
 
 def simulate(controller, plant: VehicleParams, planner: LookAheadPlanner, kappa_of_s,
              duration: float, vx: float = 15.0, transport_delay_ticks: int = 0,
-             record_every: int = 1) -> LinearRun:
+             record_every: int = 1, side_acceleration: float = 0.0) -> LinearRun:
+    """``side_acceleration`` (m/s²) is a persistent disturbance on the lateral velocity
+    (a crosswind or a road's camber), the same every tick."""
     T = controller.period
     A, B, E = lateral_model(plant, vx)
     n = len(B)
@@ -81,6 +83,7 @@ def simulate(controller, plant: VehicleParams, planner: LookAheadPlanner, kappa_
         queue.append(u)
         applied = queue.popleft()
         x = Ad @ x + Bd * applied + Ed * kappa_here
+        x[0] += side_acceleration * T
         s += vx * T
         if k % record_every == 0 and j < keep:
             t_out[j], s_out[j], e_out[j], k_out[j] = k * T, s, x[2], kappa_here

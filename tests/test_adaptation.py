@@ -1,0 +1,128 @@
+"""Tests that fail when adaptation breaks: each term of the adaptive law, the bounds, the
+plant's steering delay, and a case beyond the model where adaptation keeps the car on the
+road. Each was checked by breaking the code on purpose (the closing notes say how)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from linear_plant import corner_profile, simulate
+
+import sim
+from emrac import AdaptationGains, Emrac, LookAhead, LookAheadPlanner, VehicleParams
+
+NOMINAL = VehicleParams()
+# The controller's model is 30 % too stiff and its actuator 25 % too fast, behind a
+# 30 ms transport delay: a plant that leaves the model, where adaptation has work to do.
+MISMATCHED = dataclasses.replace(NOMINAL, cornering_stiffness_front=0.7 * 140e3,
+                                 cornering_stiffness_rear=0.7 * 140e3,
+                                 actuator_time_constant=1.25 * 0.1)
+
+
+def _planner():
+    return LookAheadPlanner(LookAhead(), NOMINAL.lr, NOMINAL.max_curvature)
+
+
+def _corners(gains: AdaptationGains, repeats: int = 6):
+    kappa, length = corner_profile(repeats=repeats)
+    ctrl = Emrac(NOMINAL, gains=gains)
+    run = simulate(ctrl, MISMATCHED, _planner(), kappa, length / 15.0,
+                   transport_delay_ticks=3)
+    return ctrl, run
+
+
+def _ye(run) -> tuple[float, float]:
+    ye = run.records["ye"]
+    return float(np.abs(ye).max()), float(np.sqrt(np.mean(ye ** 2)))
+
+
+def test_sigma_modification_bounds_the_gains_under_a_persistent_disturbance():
+    """A constant side acceleration on a straight road: a steady error that holds no
+    information about the model. σ-modification lets the gains settle; without it they
+    integrate the error until their clamp stops them."""
+    results = {}
+    for leakage in (0.05, 0.0):
+        ctrl = Emrac(NOMINAL, gains=AdaptationGains(leakage=leakage))
+        run = simulate(ctrl, NOMINAL, _planner(), lambda s: 0.0, 400.0,
+                       side_acceleration=0.5, record_every=100)
+        results[leakage] = (ctrl, np.abs(run.records["delta_K"]).max(axis=1))
+    ctrl, with_sigma = results[0.05]
+    bound = ctrl.gains.gain_bound * np.abs(ctrl.schedule.at(15.0)["K0"])
+    half = len(with_sigma) // 2
+    assert with_sigma.max() < 0.5 * bound[0]  # bounded, well inside the clamp
+    assert with_sigma[half:].max() - with_sigma[:half].max() < 1e-4  # and settled
+    _, without = results[0.0]
+    assert without.max() >= 0.99 * bound[0]  # drifted to the clamp (vy's gain)
+    assert without.max() > 3 * with_sigma.max()
+
+
+def test_the_proportional_term_beta_cuts_the_model_following_error():
+    """β·ye acts at once, before the integral has moved: at α = 10 (β = 1) it cuts the
+    RMS model-following error by more than 5 %."""
+    _, with_beta = _corners(AdaptationGains(alpha=10.0, beta_ratio=0.1))
+    _, without = _corners(AdaptationGains(alpha=10.0, beta_ratio=0.0))
+    assert _ye(with_beta)[1] < 0.95 * _ye(without)[1]
+
+
+def test_the_switching_action_cuts_the_peak_error():
+    _, switching = _corners(AdaptationGains())
+    _, none = _corners(AdaptationGains(switching_rate=0.0))
+    assert switching.records["KN"].max() > 1e-3  # it acted
+    assert _ye(switching)[0] < 0.9 * _ye(none)[0]
+
+
+def test_the_gain_clamps_and_the_switching_cap_hold_when_driven_to_them():
+    """A hundredfold adaptation rate and switching rate drive ΔK, ΔKR and KN onto their
+    bounds; they must sit on them, never past."""
+    ctrl, run = _corners(AdaptationGains(alpha=100.0, switching_rate=5.0), repeats=2)
+    d = ctrl.schedule.at(15.0)
+    bound = ctrl.gains.gain_bound * np.abs(d["K0"])
+    dk = np.abs(run.records["delta_K"])
+    assert np.all(dk <= bound + 1e-12)
+    assert np.any(np.isclose(dk, bound, rtol=0, atol=1e-12))  # some gain reached its clamp
+    kr_bound = ctrl.gains.gain_bound * abs(d["KR0"])
+    assert np.abs(run.records["delta_KR"]).max() <= kr_bound + 1e-12
+    kn = run.records["KN"]
+    cap = ctrl.gains.switching_gain_max
+    assert kn.max() == pytest.approx(cap, abs=1e-15) and kn.min() >= 0.0
+    assert np.abs(run.records["phi"]).max() <= cap
+
+
+def test_the_plants_steering_delay_moves_the_lateral_error():
+    """ηe max over Gaydon's first corner: 60 ms of delay against none (the lag kept)."""
+    delayed = sim.run("gaydon", {"simulation.time_limit": 70.0})
+    prompt = sim.run("gaydon", {"simulation.time_limit": 70.0, "steering.delay": 0.0})
+    a, b = delayed.metrics["lateral_error_max_m"], prompt.metrics["lateral_error_max_m"]
+    assert a > 1.1 * b, (a, b)
+
+
+def test_beyond_the_model_adaptation_keeps_the_car_on_the_road():
+    """beyond-delay: 90 ms of steering delay the model does not have. EMRAC finishes;
+    its own design without adaptation (lqr) spins."""
+    emrac = sim.run("beyond-delay")
+    lqr = sim.run("beyond-delay", controller="lqr")
+    assert emrac.status == "finished" and emrac.metrics["cross_track_rms_m"] < 0.05
+    assert lqr.status in ("spun", "left_road")
+    assert lqr.metrics["failure_distance_m"] < 0.5 * emrac.metrics["distance_m"]
+
+
+@pytest.fixture(scope="module")
+def slow_lag():
+    return sim.run("beyond-slow-lag")
+
+
+@pytest.mark.parametrize("change", [{"adaptation.beta_ratio": 0.0},
+                                    {"adaptation.switching_rate": 0.0},
+                                    {"adaptation.leakage": 0.0}, "lqr"])
+def test_on_a_slow_actuator_every_part_of_the_law_is_needed(slow_lag, change):
+    """beyond-slow-lag (0.11 s of lag against 0.04 nominal): EMRAC finishes; without
+    its proportional term β, its switching action or σ-modification, or without
+    adaptation at all, the car spins."""
+    assert slow_lag.status == "finished" and slow_lag.metrics["cross_track_rms_m"] < 0.05
+    if change == "lqr":
+        broken = sim.run("beyond-slow-lag", controller="lqr")
+    else:
+        broken = sim.run("beyond-slow-lag", change)
+    assert broken.status in ("spun", "left_road"), (change, broken.status)
