@@ -12,6 +12,7 @@ import math
 import signal
 import struct
 import time
+import warnings
 from collections.abc import Callable, Generator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -84,6 +85,7 @@ class Experiment:
         track = tracks.load_track(track_override or st.track.spec,
                                   max_curvature=vehicle.max_curvature,
                                   smoothing=st.track.smoothing, verge=st.track.verge)
+        _warn_if_3d(track)
         if st.laps > 1 and not track.closed:
             raise InputError(sc.source, f"laps = {st.laps} on the open track {track.name!r} "
                              "(open tracks are driven once)", "laps")
@@ -110,6 +112,16 @@ class Experiment:
         heading = float(self.track.heading_at(0.0))
         self.plant.place(x, y, heading, float(self.profile.at(0.0)))
         return x, y, heading
+
+
+def _warn_if_3d(track: tracks.Centreline) -> None:
+    """The road surface is still the flat plane: say so when a track has heights."""
+    z = 0.0 if track.elevation is None else float(np.ptp(track.elevation))
+    bank = 0.0 if track.bank is None else float(np.max(np.abs(track.bank)))
+    if z > 0.01 or bank > 1e-3:
+        warnings.warn(f"{track.name}: its elevation ({z:.1f} m of rise) and banking (up to "
+                      f"{bank:.3f} rad) are read but not simulated yet; the car drives the "
+                      "road's plan on a flat plane", tracks.InputWarning, stacklevel=3)
 
 
 @dataclass

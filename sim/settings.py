@@ -97,7 +97,10 @@ def _build(v: dict, resolve: Callable[[str], Path], controller: str) -> Settings
 
     tr, sp, sim, st = v["track"], v["speed"], v["simulation"], v["steering"]
     cm = v["controller_model"]
-    track_spec = str(resolve(tr["name"])) if tr["name"].endswith(".csv") else tr["name"]
+    name = tr["name"]
+    file, hash_, chain = name.partition("#")  # FILE.xodr#ID,ID: the roads of a file
+    track_spec = str(resolve(file)) + hash_ + chain \
+        if file.endswith((".csv", ".xodr")) else name
     friction = FrictionMap(v["friction"]["mu"], tuple(
         FrictionPatch(p["s_start"], p["s_end"], p["mu"], p["lateral_min"], p["lateral_max"])
         for p in v["friction"]["patches"]))

@@ -19,7 +19,7 @@ from .speed import GRAVITY, SpeedLimits, SpeedProfile, speed_profile
 __all__ = [
     "GRAVITY", "Centreline", "InputError", "InputWarning", "Layout", "MeshPart", "Projection",
     "RoadMesh", "Segment", "SpeedLimits", "SpeedProfile", "TrackProjector", "arc",
-    "builtin_tracks", "clothoid", "corner", "data_path", "gaydon", "gaydon_layout",
+    "builtin_tracks", "clothoid", "is_opendrive", "corner", "data_path", "gaydon", "gaydon_layout",
     "load_track", "load_tumftm_csv", "road_mesh", "self_intersection", "speed_profile",
     "straight", "triangle_areas", "wrap_angle",
 ]
@@ -40,21 +40,37 @@ def builtin_tracks() -> dict[str, str]:
     file stem (e.g. ``brandshatch``)."""
     names = {"gaydon": "gaydon"}
     for entry in sorted((resources.files("tracks") / "data").iterdir()):
-        if entry.name.endswith(".csv"):
-            names[entry.name[:-4].lower()] = entry.name
+        if entry.name.endswith((".csv", ".xodr")):
+            names[entry.name.rsplit(".", 1)[0].lower()] = entry.name
     return names
 
 
 def load_track(spec: str, *, max_curvature: float | None = None, **kwargs) -> Centreline:
-    """A track by name (``gaydon``, ``brandshatch``, …) or by path to a TUMFTM CSV file."""
+    """A track by name (``gaydon``, ``brandshatch``, …), by path to a TUMFTM CSV file, or
+    an OpenDRIVE road (``FILE.xodr``, ``FILE.xodr#ID[,ID…]``)."""
     known = builtin_tracks()
     key = spec.lower().replace("-", "").replace("_", "")
     if spec == "gaydon":
         return gaydon()
     if key in known and not spec.endswith(".csv"):
+        if known[key].endswith(".xodr"):
+            from .opendrive import load_opendrive
+
+            return load_opendrive(data_path(known[key]), max_curvature=max_curvature,
+                                  verge=kwargs.get("verge", 2.0))
         return load_tumftm_csv(data_path(known[key]), max_curvature=max_curvature,
                                name=Path(known[key]).stem, **kwargs)
+    if is_opendrive(spec):
+        from .opendrive import load_opendrive
+
+        return load_opendrive(spec, max_curvature=max_curvature,
+                              verge=kwargs.get("verge", 2.0))
     if spec.endswith(".csv") or "/" in spec:
         return load_tumftm_csv(spec, max_curvature=max_curvature, **kwargs)
     raise InputError("track", f"unknown track {spec!r}; known: {', '.join(known)} "
-                     "or a path to a .csv file")
+                     "or a path to a .csv or .xodr file")
+
+
+def is_opendrive(spec: str) -> bool:
+    """``FILE.xodr`` or ``FILE.xodr#ID[,ID…]``."""
+    return spec.partition("#")[0].lower().endswith(".xodr")

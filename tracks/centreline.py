@@ -33,10 +33,15 @@ class Centreline:
     verge: float
     closed: bool
     length: float
+    elevation: np.ndarray | None = None  # z(s) (m), where the source has it (OpenDRIVE)
+    bank: np.ndarray | None = None  # the road's bank angle (rad, + falling to the right)
     _lists: tuple = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        for name in ("s", "x", "y", "heading", "curvature", "width_left", "width_right"):
+        for name in ("s", "x", "y", "heading", "curvature", "width_left", "width_right",
+                     "elevation", "bank"):
+            if getattr(self, name) is None:
+                continue
             arr = np.ascontiguousarray(getattr(self, name), dtype=float)
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
