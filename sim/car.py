@@ -185,13 +185,15 @@ class Car:
             friction[srl], friction[srr] = base[2] + brakes[1], base[3] + brakes[1]
             self._brakes = brakes
 
-    def place(self, x: float, y: float, yaw: float, speed: float) -> None:
+    def place(self, x: float, y: float, yaw: float, speed: float, height: float = 0.0
+              ) -> None:
         """Put the car at rest height on the ground at (x, y) heading ``yaw``, rolling at
-        ``speed`` (m/s) with its wheels spinning to match."""
+        ``speed`` (m/s) with its wheels spinning to match; ``height`` lifts it onto a road
+        above z = 0."""
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
         i, j = self._qpos, self._qvel
-        d.qpos[i:i + 3] = (x, y, m.qpos0[i + 2])
+        d.qpos[i:i + 3] = (x, y, m.qpos0[i + 2] + height)
         d.qpos[i + 3:i + 7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
         d.qvel[j:j + 3] = (speed * math.cos(yaw), speed * math.sin(yaw), 0.0)
         for k in self._spin_v:

@@ -60,8 +60,9 @@ class Plant:
         return SpeedController(g.mass, g.wheel_radius, self.rolling_torque,
                                self.settings.drag_area)
 
-    def place(self, x: float, y: float, yaw: float, speed: float) -> None:
-        self.car.place(x, y, yaw, speed)
+    def place(self, x: float, y: float, yaw: float, speed: float, height: float = 0.0
+              ) -> None:
+        self.car.place(x, y, yaw, speed, height)
         self.tyres.forget()
 
     def advance(self, steering: float, torque: float, mu: tuple[float, float, float, float],

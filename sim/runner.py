@@ -12,7 +12,6 @@ import math
 import signal
 import struct
 import time
-import warnings
 from collections.abc import Callable, Generator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -85,7 +84,10 @@ class Experiment:
         track = tracks.load_track(track_override or st.track.spec,
                                   max_curvature=vehicle.max_curvature,
                                   smoothing=st.track.smoothing, verge=st.track.verge)
-        _warn_if_3d(track)
+        if has_heights(track) and not st.scene.tyres.uses_plugin:
+            raise InputError(sc.source, "a road with elevation or banking needs the plugin "
+                             "tyres (mf or linear): contact tyres collide with a flat plane",
+                             "tyres.mode")
         if st.laps > 1 and not track.closed:
             raise InputError(sc.source, f"laps = {st.laps} on the open track {track.name!r} "
                              "(open tracks are driven once)", "laps")
@@ -110,18 +112,16 @@ class Experiment:
         speed; returns the pose (x, y, heading)."""
         x, y = (float(c) for c in self.track.position_at(0.0))
         heading = float(self.track.heading_at(0.0))
-        self.plant.place(x, y, heading, float(self.profile.at(0.0)))
+        height = 0.0 if self.track.elevation is None else float(self.track.elevation[0])
+        self.plant.place(x, y, heading, float(self.profile.at(0.0)), height)
         return x, y, heading
 
 
-def _warn_if_3d(track: tracks.Centreline) -> None:
-    """The road surface is still the flat plane: say so when a track has heights."""
+def has_heights(track: tracks.Centreline) -> bool:
+    """Whether a track has elevation or banking (its road is then a 3D surface)."""
     z = 0.0 if track.elevation is None else float(np.ptp(track.elevation))
     bank = 0.0 if track.bank is None else float(np.max(np.abs(track.bank)))
-    if z > 0.01 or bank > 1e-3:
-        warnings.warn(f"{track.name}: its elevation ({z:.1f} m of rise) and banking (up to "
-                      f"{bank:.3f} rad) are read but not simulated yet; the car drives the "
-                      "road's plan on a flat plane", tracks.InputWarning, stacklevel=3)
+    return z > 0.01 or bank > 1e-3
 
 
 @dataclass
@@ -227,6 +227,12 @@ def tick_loop(exp: Experiment, meas: Measurement, record: Controller | None = No
     spin_slip = math.tan(SPIN_SIDESLIP)
     uniform_mu = (exp.friction.mu,) * 4 if not exp.friction.patches else None
     half_track, lf, lr = 0.5 * geometry.track_width, geometry.lf, geometry.lr
+    # On a road with heights the lateral offset is measured across its surface: the CG's
+    # offset from the path point along the banked road's lateral direction.
+    raised = has_heights(track)
+    if raised:
+        road_z = track.sampler(track.elevation)
+        bank_cos, bank_sin = track.sampler(np.cos(track.bank)), track.sampler(np.sin(track.bank))
 
     x0, y0, heading0 = exp.place_at_start()
     speed_ctrl.reset()
@@ -262,6 +268,8 @@ def tick_loop(exp: Experiment, meas: Measurement, record: Controller | None = No
             if timing:
                 t0 = clock()
             s, offset, dpsi, hint = project(px, py, yaw, hint)
+            if raised:
+                offset = offset * bank_cos(s) + (pz - road_z(s)) * bank_sin(s)
             if closed and s < s_prev - 0.5 * length:
                 laps_done += 1
             elif closed and s > s_prev + 0.5 * length:

@@ -152,10 +152,13 @@ def static_wheel_loads(model: mujoco.MjModel) -> np.ndarray:
 
 def _add_ground(spec: mujoco.MjSpec, track: tracks.Centreline | None, slope: float) -> None:
     # The plane is the road the tyres find (group ROAD_GROUP); it collides only through
-    # the contact tyres' explicit pairs (contype 0), whose friction is set per tick.
+    # the contact tyres' explicit pairs (contype 0), whose friction is set per tick. A road
+    # with heights is its own surface instead, and the plane drops below it.
+    raised = track is not None and _has_heights(track)
+    floor_z = _add_road_surface(spec, track) - FLOOR_BELOW if raised else 0.0
     spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 1],
                             contype=0, conaffinity=0, rgba=[0.3, 0.42, 0.25, 1],
-                            group=ROAD_GROUP,
+                            group=ROAD_GROUP, pos=[0, 0, floor_z],
                             quat=[math.cos(slope / 2), math.sin(slope / 2), 0, 0])
     spec.worldbody.add_light(pos=[0, 0, 50], dir=[0, 0, -1])
     if track is None:
@@ -170,6 +173,54 @@ def _add_ground(spec: mujoco.MjSpec, track: tracks.Centreline | None, slope: flo
         spec.worldbody.add_geom(name=f"track_{part.name}", type=mujoco.mjtGeom.mjGEOM_MESH,
                                 meshname=f"track_{part.name}", contype=0, conaffinity=0,
                                 group=1, rgba=rgba, pos=[0, 0, 0.001])
+
+
+FLOOR_BELOW = 5.0  # m: the plane under a road with heights, off the road's edges
+SURFACE_CHUNK = 40  # stations (2 m apart) per collision geom: each ray tests a few
+
+
+def _has_heights(track: tracks.Centreline) -> bool:
+    z = 0.0 if track.elevation is None else float(np.ptp(track.elevation))
+    bank = 0.0 if track.bank is None else float(np.max(np.abs(track.bank)))
+    return z > 0.01 or bank > 1e-3
+
+
+def _add_road_surface(spec: mujoco.MjSpec, track: tracks.Centreline) -> float:
+    """The road and its verges as the surface the tyres' rays find (geom group
+    ROAD_GROUP), in chunks so that a ray tests a few geoms' bounding boxes and one
+    chunk's triangles, not the whole road's; returns the surface's lowest point (m)."""
+    from tracks.mesh import _stations, ribbon
+
+    idx = _stations(track, 2.0)
+    right = -(track.width_right[idx] + track.verge)
+    left = track.width_left[idx] + track.verge
+    starts = list(range(0, len(idx) - 1, SURFACE_CHUNK))
+    lowest = math.inf
+    for n, a in enumerate(starts):
+        b = min(a + SURFACE_CHUNK, len(idx) - 1)
+        chunk = np.arange(a, b + 1)
+        part = ribbon(track, idx[chunk], right[chunk], left[chunk], 0.0, (0, 0, 0), "road",
+                      keep=np.arange(len(chunk)) < len(chunk) - 1)
+        _add_surface_geom(spec, f"road_surface_{n}", part)
+        lowest = min(lowest, float(part.vertices[:, 2].min()))
+    if track.closed:  # the quad from the last station back to the first
+        chunk = np.array([len(idx) - 1, 0])
+        part = ribbon(track, idx[chunk], right[chunk], left[chunk], 0.0, (0, 0, 0), "road",
+                      keep=np.array([True, False]))
+        _add_surface_geom(spec, f"road_surface_{len(starts)}", part)
+    return lowest
+
+
+def _add_surface_geom(spec: mujoco.MjSpec, name: str, part) -> None:
+    used = np.unique(part.faces)  # a chunk's ribbon carries only its own stations' faces
+    remap = np.full(len(part.vertices), -1)
+    remap[used] = np.arange(len(used))
+    spec.add_mesh(name=name, uservert=part.vertices[used].ravel().tolist(),
+                  userface=remap[part.faces].ravel().tolist(),
+                  inertia=mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL)
+    spec.worldbody.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name,
+                            contype=0, conaffinity=0, group=ROAD_GROUP,
+                            rgba=[0.25, 0.26, 0.27, 1])
 
 
 def _add_contact_tyres(spec: mujoco.MjSpec) -> None:

@@ -92,8 +92,10 @@ def test_the_velodrome_banks_and_the_curves_road_is_flat():
     assert velodrome.closed and velodrome.bank.min() == pytest.approx(-math.pi / 3)
     banked = np.abs(velodrome.bank) > math.pi / 3 - 1e-9  # fully banked: the arcs
     assert banked.mean() == pytest.approx(2 * 285.4 / 2000, abs=0.02)
-    # the arcs' radius 125 m, driven 4.5 m further out
-    assert np.abs(velodrome.curvature[banked]) == pytest.approx(1 / 129.5, rel=0.01)
+    # the arcs' radius 125 m, driven 4.5 m further out across a 60° bank: 2.25 m out
+    # and 3.90 m up
+    assert np.abs(velodrome.curvature[banked]) == pytest.approx(1 / 127.25, rel=0.01)
+    assert velodrome.elevation[banked] == pytest.approx(4.5 * math.sin(math.pi / 3))
     assert np.all(velodrome.width_left == 4.5)  # the middle of three 3 m driving lanes
     curves = tracks.load_track(str(tracks.data_path("curves.xodr")))
     assert not curves.closed and np.all(curves.bank == 0) and np.all(curves.elevation == 0)
@@ -147,13 +149,6 @@ def test_bad_files_give_one_line(tmp_path, capsys, body, fragment):
 def test_the_command_line_reads_xodr(capsys):
     assert main(["track", "velodrome", "--json"]) == 0
     assert '"closed": true' in capsys.readouterr().out
-
-
-def test_a_run_on_a_banked_road_warns_that_banking_is_not_simulated_yet(tmp_path, capsys):
-    assert main(["run", "--track", "velodrome", "--no-record", "--quiet", "--set",
-                 "simulation.time_limit=1"]) == 1
-    err = capsys.readouterr().err
-    assert "velodrome: its elevation" in err and "banking (up to 1.047 rad)" in err
 
 
 NUMBER = re.compile(r'="(-?[0-9.]+(?:e[+-]?[0-9]+)?)"')

@@ -50,6 +50,7 @@ def load_track(spec: str, *, max_curvature: float | None = None, **kwargs) -> Ce
     an OpenDRIVE road (``FILE.xodr``, ``FILE.xodr#ID[,ID…]``)."""
     known = builtin_tracks()
     key = spec.lower().replace("-", "").replace("_", "")
+    known.update({k.replace("-", "").replace("_", ""): v for k, v in list(known.items())})
     if spec == "gaydon":
         return gaydon()
     if key in known and not spec.endswith(".csv"):
@@ -67,7 +68,7 @@ def load_track(spec: str, *, max_curvature: float | None = None, **kwargs) -> Ce
                               verge=kwargs.get("verge", 2.0))
     if spec.endswith(".csv") or "/" in spec:
         return load_tumftm_csv(spec, max_curvature=max_curvature, **kwargs)
-    raise InputError("track", f"unknown track {spec!r}; known: {', '.join(known)} "
+    raise InputError("track", f"unknown track {spec!r}; known: {', '.join(builtin_tracks())} "
                      "or a path to a .csv or .xodr file")
 
 

@@ -1,7 +1,9 @@
 """The road mesh: ribbons for the road, the verges and the lane markings.
 
-Each part is a flat triangle strip following the centreline, as vertex, face, normal and
-colour arrays ready for a viewer (the physics collides with a plane for flat tracks).
+Each part is a triangle strip following the centreline, as vertex, face, normal and
+colour arrays ready for a viewer, lifted by the centreline's elevation and tilted by its
+banking where it has them (the physics collides with a plane for flat tracks, with the
+road and verge strips where there are heights).
 Consecutive stations share vertices, so a strip is watertight along its length (a closed
 loop joins its last station to its first); triangles wind counter-clockwise seen from
 above, so their normals point up. On the inside of a corner an offset d is clamped to
@@ -92,19 +94,27 @@ def ribbon(track: Centreline, idx: np.ndarray, right: np.ndarray, left: np.ndarr
 
     d_right, d_left = clamp(right), clamp(left)
     n = len(idx)
+    # A banked road (β, + falling to the right) tilts about the centreline: an offset d
+    # across its surface lies d·cos β out and d·sin β up; the elevation lifts it all.
+    elevation = track.elevation[idx] if track.elevation is not None else np.zeros(n)
+    bank = track.bank[idx] if track.bank is not None else np.zeros(n)
+    cos_b, sin_b = np.cos(bank), np.sin(bank)
     vertices = np.empty((2 * n, 3))
-    vertices[0::2, 0] = cx + d_right * nx
-    vertices[0::2, 1] = cy + d_right * ny
-    vertices[1::2, 0] = cx + d_left * nx
-    vertices[1::2, 1] = cy + d_left * ny
-    vertices[:, 2] = z
+    vertices[0::2, 0] = cx + d_right * cos_b * nx
+    vertices[0::2, 1] = cy + d_right * cos_b * ny
+    vertices[1::2, 0] = cx + d_left * cos_b * nx
+    vertices[1::2, 1] = cy + d_left * cos_b * ny
+    vertices[0::2, 2] = elevation + d_right * sin_b + z
+    vertices[1::2, 2] = elevation + d_left * sin_b + z
     k = np.arange(n if track.closed else n - 1)
     if keep is not None:
         k = k[keep[k]]
     r0, l0 = 2 * k, 2 * k + 1
     r1, l1 = (2 * (k + 1)) % (2 * n), (2 * (k + 1) + 1) % (2 * n)
     faces = np.concatenate([np.stack([r0, r1, l0], 1), np.stack([l0, r1, l1], 1)])
-    normals = np.tile(np.array([0.0, 0.0, 1.0], dtype=np.float32), (2 * n, 1))
+    # the surface normal: up, tilted by the bank towards the lower side
+    station_normal = np.stack([-sin_b * nx, -sin_b * ny, cos_b], axis=1)
+    normals = np.repeat(station_normal, 2, axis=0).astype(np.float32)
     colors = np.tile(np.array(colour, dtype=np.uint8), (2 * n, 1))
     return MeshPart(name, vertices.astype(np.float32), faces.astype(np.uint32), normals, colors)
 

@@ -19,7 +19,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 from scipy.special import fresnel
 
 from .centreline import Centreline
@@ -315,7 +314,7 @@ def load_opendrive(spec: str | Path, *, spacing: float = SPACING, verge: float =
 
 def _centreline(path: Path, chain: str, roads: list[Road], spacing: float, verge: float,
                 max_curvature: float | None) -> Centreline:
-    xs, ys, zs, banks, lefts = [], [], [], [], []
+    xs, ys, zs, banks, lefts, hs, ks = [], [], [], [], [], [], []
     prev_end = None
     for road in roads:
         total = sum(g.length for g in road.geometry)
@@ -324,17 +323,24 @@ def _centreline(path: Path, chain: str, roads: list[Road], spacing: float, verge
         p = road.sample(s)
         offset = 0.5 * (p["width_left"] - p["width_right"])  # to the driving lanes' middle
         nx, ny = -np.sin(p["heading"]), np.cos(p["heading"])
-        px, py = p["x"] + offset * nx, p["y"] + offset * ny
+        # across a banked road (β + falling to the right): d·cos β out, d·sin β up
+        out, up = offset * np.cos(p["bank"]), offset * np.sin(p["bank"])
+        px, py = p["x"] + out * nx, p["y"] + out * ny
+        p["z"] = p["z"] + up
         if prev_end is not None and math.hypot(px[0] - prev_end[0], py[0] - prev_end[1]) > 0.5:
             raise InputError(path, f"road {road.id} does not start where the previous road "
                              "ends (chain the roads in driving order)")
         sl = slice(1 if prev_end is not None else 0, None)
-        for out, values in ((xs, px), (ys, py), (zs, p["z"]), (banks, p["bank"]),
-                            (lefts, 0.5 * (p["width_left"] + p["width_right"]))):
-            out.append(values[sl])
+        # a path offset by d (left +) from a line of curvature κ turns at κ/(1 − d·κ)
+        kappa = p["curvature"] / np.maximum(1.0 - out * p["curvature"], 1e-3)
+        for out_list, values in ((xs, px), (ys, py), (zs, p["z"]), (banks, p["bank"]),
+                                 (lefts, 0.5 * (p["width_left"] + p["width_right"])),
+                                 (hs, p["heading"]), (ks, kappa)):
+            out_list.append(values[sl])
         prev_end = (px[-1], py[-1])
     x, y = np.concatenate(xs), np.concatenate(ys)
-    columns = [np.concatenate(c) for c in (zs, banks, lefts)]
+    columns = [np.concatenate(c) for c in (zs, banks, lefts, ks)]
+    columns.append(np.unwrap(np.concatenate(hs)))
     if not all(np.all(np.isfinite(a)) for a in (x, y, *columns)):
         raise InputError(path, "the road's geometry, elevation, banking or lane widths "
                          "evaluate to non-finite values")
@@ -352,16 +358,16 @@ def _centreline(path: Path, chain: str, roads: list[Road], spacing: float, verge
     s = np.linspace(0.0, length, n + 1)
     if closed:
         s = s[:-1]
-        columns = [np.append(c, c[0]) for c in columns]
-    # a cubic spline through the lanes' middle: heading and curvature from its derivatives
-    spline = CubicSpline(arc, np.stack(loop, axis=1), bc_type="periodic" if closed
-                         else "not-a-knot")
-    (x, y), (dx, dy), (ddx, ddy) = (spline(s, k).T for k in (0, 1, 2))
-    heading = np.arctan2(dy, dx)
-    curvature = (dx * ddy - dy * ddx) / np.hypot(dx, dy) ** 3
-    if not (np.all(np.isfinite(curvature)) and length > 0):
+        turn = columns[4][-1] - columns[4][0]  # a loop's heading comes back 2π later
+        columns = [np.append(c, c[0]) for c in columns[:4]] + \
+            [np.append(columns[4], columns[4][0] + turn + (columns[4][-1] - columns[4][-2]))]
+    # positions, heading and curvature (the geometry's own, not finite differences, which
+    # ring at a line's jump onto an arc) at uniform arc length along the lanes' middle
+    if not length > 0:
         raise InputError(path, "the road's reference line folds back on itself")
-    z, bank, half = (np.interp(s, arc, c) for c in columns)
+    x, y = np.interp(s, arc, loop[0]), np.interp(s, arc, loop[1])
+    z, bank, half, curvature, heading = (np.interp(s, arc, c) for c in columns)
+    heading = (heading + np.pi) % (2 * np.pi) - np.pi
     name = path.stem + (f"-{chain}" if chain else "")
     track = Centreline(name=name, s=s, x=x, y=y, heading=heading, curvature=curvature,
                        width_left=half, width_right=half, verge=verge, closed=closed,

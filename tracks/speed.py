@@ -61,7 +61,8 @@ class SpeedProfile:
 
 def speed_profile(track: Centreline, limits: SpeedLimits | None = None,
                   friction: np.ndarray | None = None) -> SpeedProfile:
-    """vlim(s) = min(vmax, √(alat/|κ|)), then a forward pass limiting acceleration and a
+    """vlim(s) = min(vmax, √(alat/|κ|)) (on a banked road, √((alat + g·sin β)/(|κ|·cos β))
+    with β the bank into the turn), then a forward pass limiting acceleration and a
     backward pass limiting braking (v² changes by at most 2 a Δs). A closed loop is
     swept three times so that the profile is periodic; an open one starts at ``v_start``.
     alat is capped at ``friction_fraction``·μ·g, with μ the limits' ``friction`` or, where
@@ -71,7 +72,15 @@ def speed_profile(track: Centreline, limits: SpeedLimits | None = None,
     mu = limits.friction if friction is None else np.asarray(friction)
     alat = np.minimum(limits.lateral_accel, limits.friction_fraction * mu * GRAVITY)
     kappa = np.abs(track.curvature)
-    vlim = np.minimum(limits.v_max, np.sqrt(alat / np.maximum(kappa, 1e-12)))
+    if track.bank is not None and np.any(track.bank != 0):
+        # A road banked into the turn by β carries g·sin β of the turn itself: the tyres
+        # supply v²|κ|·cos β − g·sin β, and that is what alat bounds.
+        into = -np.sign(track.curvature) * track.bank  # + banked into the turn
+        room = alat + GRAVITY * np.sin(into)
+        lift = np.maximum(kappa * np.cos(into), 1e-12)
+        vlim = np.minimum(limits.v_max, np.sqrt(np.maximum(room, 0.0) / lift))
+    else:
+        vlim = np.minimum(limits.v_max, np.sqrt(alat / np.maximum(kappa, 1e-12)))
     n = track.size
     if track.closed:
         ds = np.diff(np.append(track.s, track.length))

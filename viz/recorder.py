@@ -110,6 +110,12 @@ class _Writer:
                               columns=rr.Scalars.columns(scalars=values))
 
 
+def _road_z(track: tracks.Centreline, index: int | None = None):
+    """The road's height along the centreline (0 for a flat track), or at one sample."""
+    z = track.elevation if track.elevation is not None else np.zeros(track.size)
+    return z if index is None else float(z[index])
+
+
 def _log_track(rec: rr.RecordingStream, base: str, track: tracks.Centreline) -> None:
     mesh = tracks.road_mesh(track)
     for part, path in ((mesh.road, "road"), (mesh.verge, "verge"),
@@ -117,15 +123,16 @@ def _log_track(rec: rr.RecordingStream, base: str, track: tracks.Centreline) -> 
         rec.log(f"{base}world/track/{path}", rr.Mesh3D(
             vertex_positions=part.vertices, triangle_indices=part.faces,
             vertex_normals=part.normals, vertex_colors=part.colors), static=True)
-    pts = np.stack([track.x, track.y, np.full(track.size, 0.02)], axis=1)
+    pts = np.stack([track.x, track.y, _road_z(track) + 0.02], axis=1)
     if track.closed:
         pts = np.vstack([pts, pts[:1]])
     rec.log(f"{base}world/track/centreline",
             rr.LineStrips3D([pts], colors=[(255, 220, 0)], radii=0.05), static=True)
     nx, ny = -math.sin(track.heading[0]), math.cos(track.heading[0])
     wl, wr = track.width_left[0], track.width_right[0]
-    start = [[track.x[0] - wr * nx, track.y[0] - wr * ny, 0.03],
-             [track.x[0] + wl * nx, track.y[0] + wl * ny, 0.03]]
+    z0 = float(_road_z(track, 0)) + 0.03
+    start = [[track.x[0] - wr * nx, track.y[0] - wr * ny, z0],
+             [track.x[0] + wl * nx, track.y[0] + wl * ny, z0]]
     rec.log(f"{base}world/track/start_line",
             rr.LineStrips3D([start], colors=[(255, 255, 255)], radii=0.2), static=True)
 
@@ -205,7 +212,10 @@ def _log_run(rec: rr.RecordingStream, run: RunView, base: str,
     if full:
         # The driven path, one point a tick: the 3D views show it up to the time cursor,
         # so it grows as the run plays.
-        path_pts = np.stack([c["x"], c["y"], np.full(n, 0.05)], axis=1)
+        # just above the road: the CG's height less its height at the start (a 3D road's
+        # path climbs and dips with it)
+        path_pts = np.stack([c["x"], c["y"], c["z"] - c["z"][0] + _road_z(run.track, 0) + 0.05],
+                            axis=1)
         rec.log(f"{base}world/car_path", rr.Points3D.from_fields(
             radii=rr.Radius.ui_points(1.5), colors=[colour]), static=True)
         rec.send_columns(f"{base}world/car_path", indexes=idx,
