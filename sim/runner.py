@@ -84,6 +84,7 @@ class Experiment:
         track = tracks.load_track(track_override or st.track.spec,
                                   max_curvature=vehicle.max_curvature,
                                   smoothing=st.track.smoothing, verge=st.track.verge)
+        track = tracks.with_heights(track, st.track.hills, st.track.banking)
         if has_heights(track) and not st.scene.tyres.uses_plugin:
             raise InputError(sc.source, "a road with elevation or banking needs the plugin "
                              "tyres (mf or linear): contact tyres collide with a flat plane",
@@ -233,6 +234,7 @@ def tick_loop(exp: Experiment, meas: Measurement, record: Controller | None = No
     if raised:
         road_z = track.sampler(track.elevation)
         bank_cos, bank_sin = track.sampler(np.cos(track.bank)), track.sampler(np.sin(track.bank))
+        secant = (1.0 / np.cos(track.bank)).tolist()  # planar → across the surface, by chord
 
     x0, y0, heading0 = exp.place_at_start()
     speed_ctrl.reset()
@@ -285,6 +287,8 @@ def tick_loop(exp: Experiment, meas: Measurement, record: Controller | None = No
                 cross_track, _ = offset_along(px, py, yaw, hint)
             xi = lookahead(vx)
             eta_la, hint_la = offset_along(px + xi * cos_yaw, py + xi * sin_yaw, yaw, hint_la)
+            if raised:  # the look-ahead offset across the banked surface there too
+                eta_la *= secant[hint_la]
             if needs_front:
                 meas.front_axle_offset, _ = offset_along(px + lf * cos_yaw, py + lf * sin_yaw,
                                                          yaw, hint)

@@ -75,6 +75,8 @@ SCHEMA: dict[str, Any] = {
         "name": Field("str", "gaydon"),
         "smoothing": Field("float", 3.0, 0.0, 50.0, unit="m"),
         "verge": Field("float", 2.5, 0.0, 50.0, unit="m"),
+        "hills": Field("float", 0.0, 0.0, 50.0, unit="m (0: flat)"),
+        "banking": Field("float", 0.0, 0.0, 0.5, unit="rad (0: flat)"),
     },
     "speed": {
         "v_max": _pos(20.0, "m/s", 80.0),

@@ -29,6 +29,8 @@ class TrackChoice:
     spec: str
     smoothing: float
     verge: float
+    hills: float = 0.0  # m: crests added along the track (tracks.with_heights)
+    banking: float = 0.0  # rad: the tightest corner's bank, the others in proportion
 
 
 @dataclass(frozen=True)
@@ -124,7 +126,8 @@ def _build(v: dict, resolve: Callable[[str], Path], controller: str) -> Settings
         name=v["name"], description=v["description"], laps=v["laps"],
         controller=controller,
         controller_options=copy.deepcopy(v["controller_options"]),
-        track=TrackChoice(track_spec, tr["smoothing"], tr["verge"]),
+        track=TrackChoice(track_spec, tr["smoothing"], tr["verge"], tr["hills"],
+                          tr["banking"]),
         speed=tracks.SpeedLimits(v_max=sp["v_max"], lateral_accel=sp["lateral_accel"],
                                  accel=sp["accel"], brake=sp["brake"], v_start=sp["v_start"],
                                  friction_fraction=sp["friction_fraction"]),

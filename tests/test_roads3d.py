@@ -98,6 +98,13 @@ def test_at_the_neutral_speed_a_banked_circle_needs_no_side_force(circle):
             wheelbase = r.run_result.experiment.plant.car.geometry.wheelbase
             steer = tr["steer_applied"][late].mean()
             assert steer == pytest.approx(wheelbase / RADIUS, rel=0.03)
+            # the offset is measured across the banked surface: the CG's position from the
+            # circle's centre line, along the surface's lateral direction (−inwards)
+            track = r.run_result.experiment.track
+            radial = np.hypot(tr["x"][late], tr["y"][late] - RADIUS) - RADIUS
+            bank = math.atan(0.1)
+            across = -radial * math.cos(bank) + tr["z"][late] * math.sin(track.bank[0])
+            np.testing.assert_allclose(tr["lateral_offset"][late], across, atol=2e-3)
     assert forces[neutral] < 20.0 and forces[15.0] > 300.0, forces
 
 
@@ -110,3 +117,21 @@ def test_the_speed_profile_counts_the_bank(circle):
     assert banked == pytest.approx(expected, rel=1e-3)
     flat = math.sqrt(1.5 * RADIUS)
     assert banked > 1.25 * flat  # 15.8 against 12.2 m/s
+
+
+def test_gaydon_as_a_3d_road():
+    """The scenario keys track.hills and track.banking (off by default)."""
+    flat = tracks.gaydon()
+    road = tracks.with_heights(flat, hills=10.0, banking=0.1)
+    assert road.elevation.max() == pytest.approx(10.0, abs=1e-3) and road.elevation.min() == 0
+    tight = int(np.argmax(np.abs(flat.curvature)))
+    assert road.bank[tight] == pytest.approx(-0.1 * np.sign(flat.curvature[tight]))
+    assert tracks.with_heights(flat) is flat  # off: the same flat track
+    r = sim.run("gaydon", {"track.hills": 10.0, "track.banking": 0.1,
+                           "simulation.time_limit": 60.0})
+    tr = r.run_result.trace
+    climbed = tr["z"] - tr["z"][0]  # the car rides the hills
+    expected = np.interp(tr["s"], road.s, road.elevation)
+    # within 10 cm of the road's own rise (the bank under an offset car, the springs)
+    assert np.abs(climbed - expected).max() < 0.1 and climbed.max() > 2.5
+    assert r.metrics["cross_track_max_m"] < 0.3

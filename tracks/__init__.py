@@ -8,6 +8,8 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
+import numpy as np
+
 from .centreline import Centreline, wrap_angle
 from .errors import InputError, InputWarning
 from .loaders import load_tumftm_csv, self_intersection
@@ -19,7 +21,8 @@ from .speed import GRAVITY, SpeedLimits, SpeedProfile, speed_profile
 __all__ = [
     "GRAVITY", "Centreline", "InputError", "InputWarning", "Layout", "MeshPart", "Projection",
     "RoadMesh", "Segment", "SpeedLimits", "SpeedProfile", "TrackProjector", "arc",
-    "builtin_tracks", "clothoid", "is_opendrive", "corner", "data_path", "gaydon", "gaydon_layout",
+    "builtin_tracks", "clothoid", "corner", "data_path", "gaydon", "gaydon_layout",
+    "is_opendrive", "with_heights",
     "load_track", "load_tumftm_csv", "road_mesh", "self_intersection", "speed_profile",
     "straight", "triangle_areas", "wrap_angle",
 ]
@@ -70,6 +73,24 @@ def load_track(spec: str, *, max_curvature: float | None = None, **kwargs) -> Ce
         return load_tumftm_csv(spec, max_curvature=max_curvature, **kwargs)
     raise InputError("track", f"unknown track {spec!r}; known: {', '.join(builtin_tracks())} "
                      "or a path to a .csv or .xodr file")
+
+
+HILL_WAVELENGTH = 800.0  # m between the crests of ``with_heights``' hills
+
+
+def with_heights(track: Centreline, hills: float = 0.0, banking: float = 0.0) -> Centreline:
+    """The track as a 3D road: ``hills`` (m) crests every ``HILL_WAVELENGTH`` along it,
+    z(s) = hills·(1 − cos 2πs/λ)/2, and each corner banked into the turn in proportion
+    to its curvature, ``banking`` (rad) at the tightest (β = −banking·κ/max|κ|: a left-hand
+    corner falls to the left)."""
+    from dataclasses import replace
+
+    if hills == 0.0 and banking == 0.0:
+        return track
+    z = 0.5 * hills * (1.0 - np.cos(2.0 * np.pi * track.s / HILL_WAVELENGTH))
+    peak = float(np.max(np.abs(track.curvature))) or 1.0
+    bank = -banking * track.curvature / peak
+    return replace(track, elevation=z, bank=bank)
 
 
 def is_opendrive(spec: str) -> bool:
