@@ -85,7 +85,7 @@ class Experiment:
                                   max_curvature=vehicle.max_curvature,
                                   smoothing=st.track.smoothing, verge=st.track.verge)
         track = tracks.with_heights(track, st.track.hills, st.track.banking)
-        if has_heights(track) and not st.scene.tyres.uses_plugin:
+        if track.has_heights and not st.scene.tyres.uses_plugin:
             raise InputError(sc.source, "a road with elevation or banking needs the plugin "
                              "tyres (mf or linear): contact tyres collide with a flat plane",
                              "tyres.mode")
@@ -116,13 +116,6 @@ class Experiment:
         height = 0.0 if self.track.elevation is None else float(self.track.elevation[0])
         self.plant.place(x, y, heading, float(self.profile.at(0.0)), height)
         return x, y, heading
-
-
-def has_heights(track: tracks.Centreline) -> bool:
-    """Whether a track has elevation or banking (its road is then a 3D surface)."""
-    z = 0.0 if track.elevation is None else float(np.ptp(track.elevation))
-    bank = 0.0 if track.bank is None else float(np.max(np.abs(track.bank)))
-    return z > 0.01 or bank > 1e-3
 
 
 @dataclass
@@ -230,7 +223,7 @@ def tick_loop(exp: Experiment, meas: Measurement, record: Controller | None = No
     half_track, lf, lr = 0.5 * geometry.track_width, geometry.lf, geometry.lr
     # On a road with heights the lateral offset is measured across its surface: the CG's
     # offset from the path point along the banked road's lateral direction.
-    raised = has_heights(track)
+    raised = track.has_heights
     if raised:
         road_z = track.sampler(track.elevation)
         bank_cos, bank_sin = track.sampler(np.cos(track.bank)), track.sampler(np.sin(track.bank))

@@ -154,7 +154,7 @@ def _add_ground(spec: mujoco.MjSpec, track: tracks.Centreline | None, slope: flo
     # The plane is the road the tyres find (group ROAD_GROUP); it collides only through
     # the contact tyres' explicit pairs (contype 0), whose friction is set per tick. A road
     # with heights is its own surface instead, and the plane drops below it.
-    raised = track is not None and _has_heights(track)
+    raised = track is not None and track.has_heights
     floor_z = _add_road_surface(spec, track) - FLOOR_BELOW if raised else 0.0
     spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 1],
                             contype=0, conaffinity=0, rgba=[0.3, 0.42, 0.25, 1],
@@ -177,12 +177,6 @@ def _add_ground(spec: mujoco.MjSpec, track: tracks.Centreline | None, slope: flo
 
 FLOOR_BELOW = 5.0  # m: the plane under a road with heights, off the road's edges
 SURFACE_CHUNK = 40  # stations (2 m apart) per collision geom: each ray tests a few
-
-
-def _has_heights(track: tracks.Centreline) -> bool:
-    z = 0.0 if track.elevation is None else float(np.ptp(track.elevation))
-    bank = 0.0 if track.bank is None else float(np.max(np.abs(track.bank)))
-    return z > 0.01 or bank > 1e-3
 
 
 def _add_road_surface(spec: mujoco.MjSpec, track: tracks.Centreline) -> float:

@@ -54,6 +54,13 @@ class Centreline:
         )
 
     @property
+    def has_heights(self) -> bool:
+        """Whether the road has elevation or banking (it is then a 3D surface)."""
+        z = 0.0 if self.elevation is None else float(np.ptp(self.elevation))
+        bank = 0.0 if self.bank is None else float(np.max(np.abs(self.bank)))
+        return z > 0.01 or bank > 1e-3
+
+    @property
     def size(self) -> int:
         return len(self.s)
 
