@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 import os
 import sys
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from tracks import InputError
@@ -17,7 +17,7 @@ from .controllers import resolve_spec
 from .metrics import compute_metrics
 from .output import check_writable
 from .progress import Progress, progress_wanted
-from .runner import Experiment, InterruptFlag, run
+from .runner import Experiment, InterruptFlag, as_they_finish, run
 from .scenario import known_scenarios, load_scenario
 
 TABLE = (("controller", "controller", "{}"), ("scenario", "scenario", "{}"),
@@ -72,12 +72,7 @@ def cmd_compare(args) -> int:
                   f"scenarios ({len(pairs)} runs, {min(jobs, len(pairs))} processes); Ctrl-C "
                   "keeps the runs that end", file=sys.stderr, flush=True)
         futures = {pool.submit(_one, s, c, list(args.set), keep): (s, c) for s, c in pairs}
-        for done, future in enumerate(as_completed(futures), start=1):
-            if interrupt.hit:
-                for other in futures:
-                    other.cancel()
-            if future.cancelled():
-                continue
+        for done, future in enumerate(as_they_finish(futures, interrupt), start=1):
             failure = future.exception()
             if isinstance(failure, KeyboardInterrupt) and interrupt.hit:
                 continue  # its worker was interrupted before its run began

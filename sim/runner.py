@@ -368,6 +368,20 @@ def tick_loop(exp: Experiment, meas: Measurement, record: Controller | None = No
                    {"projection": t_proj, "planner": t_plan, "physics": t_phys})
 
 
+def as_they_finish(futures, interrupt: InterruptFlag):
+    """Futures of a process pool as they complete; once ``interrupt`` is hit the ones not
+    yet started are cancelled and skipped (those under way still come: their runs end as
+    interrupted)."""
+    from concurrent.futures import as_completed
+
+    for future in as_completed(futures):
+        if interrupt.hit:
+            for other in futures:
+                other.cancel()
+        if not future.cancelled():
+            yield future
+
+
 def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
         timers: dict | None = None, on_start: Callable[[], None] | None = None) -> RunResult:
     """Drive the experiment's car around its track with its controller. ``timers`` (a

@@ -295,10 +295,18 @@ def run_case(scenario: str, case: Case, keep_trace: Path | None = None,
     except KeyboardInterrupt:
         row.update(status="interrupted", error="interrupted")
     except Exception as exc:  # a crashed case is a row, and the sweep goes on
-        text = " ".join(str(exc).split())
-        row.update(status="error", error=f"{type(exc).__name__}: {text}"[:300])
+        row.update(failed_case(case, exc)["row"])
     row["case_wall_s"] = time.perf_counter() - t0
     return {"row": row, "view": view}
+
+
+def failed_case(case: Case, exc: BaseException, status: str = "error") -> dict:
+    """The result of a case that crashed (in its run, its worker, or on Ray): a row with
+    the status and the exception, on one line."""
+    text = " ".join(str(exc).split())
+    return {"row": {"case": case.index, **dict(case.values), "controller": case.controller,
+                    "status": status, "error": f"{type(exc).__name__}: {text}"[:300]},
+            "view": None}
 
 
 def _flat(metrics: dict) -> dict:
@@ -331,24 +339,17 @@ def iter_local(scenario: str, cases: list[Case], jobs: int, keep: Path | None,
                record: str | None, interrupt) -> Iterator[dict]:
     """The cases on a process pool, results as they finish; on Ctrl-C the cases not yet
     started are cancelled and the ones under way end as interrupted."""
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures import ProcessPoolExecutor
+
+    from .runner import as_they_finish
 
     with ProcessPoolExecutor(max_workers=max(1, min(jobs, len(cases)))) as pool:
         futures = {pool.submit(run_case, scenario, c, keep, record): c for c in cases}
-        for future in as_completed(futures):
-            if interrupt.hit:
-                for other in futures:
-                    other.cancel()
-            if future.cancelled():
-                continue
+        for future in as_they_finish(futures, interrupt):
             failure = future.exception()
-            case = futures[future]
             if failure is not None:  # the worker itself died (a crash, an out-of-memory)
-                yield {"row": {"case": case.index, **dict(case.values),
-                               "controller": case.controller, "status":
-                               "interrupted" if interrupt.hit else "error",
-                               "error": f"{type(failure).__name__}: {failure}"[:300]},
-                       "view": None}
+                yield failed_case(futures[future], failure,
+                                  "interrupted" if interrupt.hit else "error")
                 continue
             yield future.result()
 
@@ -377,11 +378,7 @@ def iter_ray(scenario: str, cases: list[Case], address: str | None, keep: Path |
                 try:
                     yield ray.get(ref)
                 except Exception as exc:  # ray.exceptions.RayError: a lost worker
-                    yield {"row": {"case": case.index, **dict(case.values),
-                                   "controller": case.controller, "status": "error",
-                                   "error": f"{type(exc).__name__}: "
-                                            f"{' '.join(str(exc).split())}"[:300]},
-                           "view": None}
+                    yield failed_case(case, exc)
     finally:
         for ref in pending:
             ray.cancel(ref, force=True)
