@@ -194,38 +194,45 @@ def _differences(run: RunView, reference: RunView, colour) -> Iterator[Series]:
                [colour])
 
 
-def _log_run(rec: rr.RecordingStream, run: RunView, base: str,
-             case_colour: tuple[int, int, int] | None = None, full: bool = True,
-             reference: RunView | None = None) -> None:
-    """One run's entities under ``base``. With ``case_colour`` (several runs in one
-    recording) the series that the comparison tab overlays carry the run's name and
-    colour, so the cases can be told apart; ``full`` False logs only what the cases are
-    compared by (steering, ηxt) and, against ``reference``, their differences from it:
-    their driven paths lie millimetres apart, too close to tell in the 3D views."""
+def run_series(runs: list[RunView]) -> list[list[Series]]:
+    """Every run's time series, built once (the plots' axis ranges and the logging both
+    read them): with several runs the series the comparison tab overlays carry each run's
+    name and colour, the first run comes in full, and the others only with what they are
+    compared by (steering, ηxt) and their differences from the first: their driven paths
+    lie millimetres apart, too close to tell in the 3D views."""
+    out = []
+    for index, run in enumerate(runs):
+        colour = CASE_COLOURS[index % len(CASE_COLOURS)] if len(runs) > 1 else None
+        items = list(_series(run, full=index == 0, case_colour=colour))
+        if index:
+            items += list(_differences(run, runs[0], colour))
+        out.append(items)
+    return out
+
+
+def _log_run(rec: rr.RecordingStream, run: RunView, base: str, series: list[Series],
+             full: bool = True) -> None:
+    """One run's entities under ``base``: its ``series`` (``run_series``) and, ``full``,
+    the car and its driven path."""
     c = run.columns
     n = len(c["time"])
     ticks = np.arange(n, dtype=np.int64)
     t = np.asarray(c["time"], dtype=np.float64)
     w = _Writer(rec)
     idx = [rr.TimeColumn("tick", sequence=ticks), rr.TimeColumn("sim_time", duration=t)]
-    colour = case_colour or BLUE
     if full:
-        # The driven path, one point a tick: the 3D views show it up to the time cursor,
-        # so it grows as the run plays.
-        # just above the road: the CG's height less its height at the start (a 3D road's
-        # path climbs and dips with it)
+        # The driven path, one point a tick, just above the road (the CG's height less its
+        # height at the start): the 3D views show it up to the time cursor, so it grows
+        # as the run plays.
         path_pts = np.stack([c["x"], c["y"], c["z"] - c["z"][0] + _road_z(run.track, 0) + 0.05],
                             axis=1)
         rec.log(f"{base}world/car_path", rr.Points3D.from_fields(
-            radii=rr.Radius.ui_points(1.5), colors=[colour]), static=True)
+            radii=rr.Radius.ui_points(1.5), colors=[BLUE]), static=True)
         rec.send_columns(f"{base}world/car_path", indexes=idx,
                          columns=rr.Points3D.columns(positions=path_pts))
         _log_car(rec, run, base, idx, CAR_MARKER)
-    for path, values, names, colours in _series(run, full, case_colour):
+    for path, values, names, colours in series:
         w.series(f"{base}{path}", ticks, t, values, names, colours)
-    if reference is not None:
-        for path, values, names, colours in _differences(run, reference, colour):
-            w.series(f"{base}{path}", ticks, t, values, names, colours)
 
 
 def _log_car(rec: rr.RecordingStream, run: RunView, base: str, idx: list,
@@ -265,14 +272,13 @@ def _log_car(rec: rr.RecordingStream, run: RunView, base: str, idx: list,
                              columns=rr.Transform3D.columns(quaternion=steer_quat))
 
 
-def series_ranges(runs: list[RunView], bases: list[str]) -> dict[str, tuple[float, float]]:
+def series_ranges(runs: list[RunView], bases: list[str],
+                  series: list[list[Series]] | None = None) -> dict[str, tuple[float, float]]:
     """Each time series' value range (entity path → (low, high)) over every run: the
-    plots' y axes are set from these, with room above the data for the legend."""
+    plots' y axes are set from these, with room above the data for the legend.
+    ``series`` are the runs' ``run_series`` when already built."""
     out: dict[str, tuple[float, float]] = {}
-    for index, (run, base) in enumerate(zip(runs, bases, strict=True)):
-        items = list(_series(run, full=index == 0, case_colour=None))
-        if index:
-            items += list(_differences(run, runs[0], None))
+    for items, base in zip(series or run_series(runs), bases, strict=True):
         for path, values, _, _ in items:
             finite = np.asarray(values, dtype=float)
             finite = finite[np.isfinite(finite)]
@@ -431,23 +437,21 @@ def record_runs(runs: list[RunView], path: Path | None = None, live: bool = Fals
     recording_id += f"-{uuid.uuid4().hex[:6]}"  # two runs started in one second differ
     rec = rr.RecordingStream(application_id, recording_id=recording_id)
     own = runs[0].controller if controller_columns(runs[0].columns) else None
+    series = run_series(runs)
     bp = blueprint(bases, runs[0].track, tyres="tyre_fz" in runs[0].columns, controller=own,
-                   ranges=series_ranges(runs, bases), names=[r.name for r in runs])
+                   ranges=series_ranges(runs, bases, series), names=[r.name for r in runs])
     if path is not None:
         rec.save(str(path), default_blueprint=bp)
     if live:
         rec.connect_grpc(default_blueprint=bp)
     logged_tracks: set[bytes] = set()  # runs on one track (equal geometry): mesh it once
-    for index, (run, base) in enumerate(zip(runs, bases, strict=True)):
+    for index, (run, base, items) in enumerate(zip(runs, bases, series, strict=True)):
         rec.log(f"{base}world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         geometry = hashlib.sha256(np.concatenate([run.track.x, run.track.y]).tobytes()
                                   ).digest()
         if geometry not in logged_tracks:
             _log_track(rec, base, run.track)
             logged_tracks.add(geometry)
-        colour = CASE_COLOURS[index % len(CASE_COLOURS)] if len(runs) > 1 else None
-        # several runs: the first in full, the others by what they are compared by
-        _log_run(rec, run, base, colour, full=index == 0,
-                 reference=runs[0] if index else None)
+        _log_run(rec, run, base, items, full=index == 0)
     rec.flush(timeout_sec=60.0 if live else 1e38)
     rec.disconnect()
