@@ -12,6 +12,7 @@ import numpy as np
 
 from tracks import InputError
 
+from .commands import COLUMNS
 from .output import atomic_write
 from .reproduction import ROBUSTNESS_CASES, claims
 
@@ -217,14 +218,9 @@ def figure_5_9(cases: dict[str, SavedRun], path: Path) -> None:
     _save(fig, path)
 
 
-METRIC_ROWS = (("status", "status", "{}"), ("cross_track_rms_m", "ηxt RMS (m)", "{:.4f}"),
-               ("cross_track_max_m", "ηxt max (m)", "{:.4f}"),
-               ("lateral_error_max_m", "ηe max (m)", "{:.4f}"),
-               ("steer_max_rad", "δf max (rad)", "{:.4f}"),
-               ("steer_rate_rms_rad_s", "δ̇f RMS (rad/s)", "{:.4f}"),
-               ("lateral_accel_max_mps2", "ay max (m/s²)", "{:.2f}"),
-               ("switching_norm_max", "‖φN‖ max (rad)", "{:.4f}"),
-               ("slip_angle_max_rad", "α max (rad)", "{:.4f}"))
+# the summary table's metric columns (the run's names and speed go elsewhere)
+METRIC_ROWS = tuple(c for c in COLUMNS if c[0] not in ("scenario", "track", "controller",
+                                                       "real_time_factor"))
 
 
 def report(folders: list[Path], out: Path) -> list[Path]:
