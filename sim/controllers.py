@@ -159,17 +159,18 @@ def construct(cls: type, spec: str, settings: Settings, options: Mapping[str, An
     constructor takes them."""
     kwargs = dict(options)
     try:
-        parameters = inspect.signature(cls).parameters
-    except (TypeError, ValueError):
-        parameters = {}
+        signature = inspect.signature(cls)
+    except (TypeError, ValueError):  # no signature to read (a builtin): pass the options
+        signature = None
+    parameters = signature.parameters if signature is not None else {}
     provided = {"period": settings.simulation.control_period, "vehicle": settings.vehicle,
                 "settings": settings}
     for name in INJECTED:
         if name in parameters and name not in kwargs:
             kwargs[name] = provided[name]
-    if parameters:
+    if signature is not None:
         try:
-            inspect.signature(cls).bind(**kwargs)
+            signature.bind(**kwargs)
         except TypeError as exc:
             raise InputError("controller_options", f"{spec}: {exc}") from None
     try:

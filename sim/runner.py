@@ -175,7 +175,8 @@ TickLoop = Generator["str | None", "float | None", LoopEnd]
 
 def tick_loop(exp: Experiment, meas: Measurement, record: Controller | None = None,
               max_ticks: int | None = None, timing: bool = False,
-              interrupt: InterruptFlag | None = None, progress: bool = False) -> TickLoop:
+              interrupt: InterruptFlag | None = None, progress: bool = False,
+              needs_front: bool = True) -> TickLoop:
     """The closed loop as a generator, one control tick per resume.
 
     Each tick it fills ``meas``, then yields the status the tick's state will end the run
@@ -183,7 +184,8 @@ def tick_loop(exp: Experiment, meas: Measurement, record: Controller | None = No
     None when the controller failed (status ``controller_error``). It then records the
     tick (``record.record_row`` for the controller's columns, when given), ends the run if
     the yielded status said so, and steps the physics. It returns a ``LoopEnd``. The car
-    is placed at the start when the generator starts."""
+    is placed at the start when the generator starts; ``needs_front`` False skips the
+    front-axle offset (a controller that never reads it)."""
     st = exp.settings
     plant, track = exp.plant, exp.track
     period = st.simulation.control_period
@@ -206,7 +208,6 @@ def tick_loop(exp: Experiment, meas: Measurement, record: Controller | None = No
     pack_scalars = struct.Struct(f"{len(SCALARS)}d").pack
     shapes = record.record_shapes() if record is not None else {}
     pack_ctrl = struct.Struct(f"{record_width(shapes)}d").pack if shapes else None
-    needs_front = bool(getattr(record, "needs_front_axle", True))
 
     # Fast scalar lookups on the uniform grids.
     desired_speed = track.sampler(exp.profile.speed)
@@ -406,7 +407,8 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
             on_start()
         wall0 = clock()
         loop = tick_loop(exp, meas, controller if shapes else None, max_ticks, timing,
-                         interrupt, progress)
+                         interrupt, progress,
+                         bool(getattr(controller, "needs_front_axle", True)))
         try:
             next(loop)
             while True:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -171,16 +172,14 @@ def _bench(args, spec, cases: list[Case], jobs: int) -> int:
     sequential = [run_case(spec.scenario, c)["row"] for c in cases]
     seq_wall = time.perf_counter() - t0
 
-    class _Never:
-        hit = False
-
     t0 = time.perf_counter()
-    it = iter_local(spec.scenario, cases, jobs, None, None, _Never()) \
-        if args.backend == "local" else \
-        iter_ray(spec.scenario, cases, args.address, None, None, _Never())
-    pooled = [r["row"] for r in it]
-    import tempfile
-
+    with InterruptFlag() as interrupt:
+        it = iter_local(spec.scenario, cases, jobs, None, None, interrupt) \
+            if args.backend == "local" else \
+            iter_ray(spec.scenario, cases, args.address, None, None, interrupt)
+        pooled = [r["row"] for r in it]
+    if interrupt.hit:
+        raise Interrupted("interrupted during the benchmark; nothing was measured")
     with tempfile.TemporaryDirectory() as tmp:  # the table's write counts as overhead too
         write_table(Path(tmp) / "results.parquet", _table(pooled, spec.keys))
     pool_wall = time.perf_counter() - t0
