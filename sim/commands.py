@@ -295,7 +295,11 @@ def cmd_report(args) -> int:
     if not folders:
         raise InputError("report", "give run folders (e.g. runs/gaydon) or --scenario NAME")
     out = args.out or Path("reports") / folders[0].name
-    written = report(folders, out)
+    try:
+        written = report(folders, out)
+    except OSError as exc:  # each file is whole or absent (atomic writes)
+        raise OutputError(f"cannot write the report into {out} ({exc.strerror or exc}); "
+                          "the figures written before it are kept") from None
     for path in written:
         print_paths(**{"figure" if path.suffix == ".png" else "index": path})
     return EXIT_OK

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from tracks import InputError
 
-from .cli import EXIT_INTERRUPTED, EXIT_OK, Interrupted
+from .cli import EXIT_INTERRUPTED, EXIT_OK, Interrupted, OutputError
 from .output import check_writable, write_table
 from .progress import Progress, progress_wanted
 from .runner import InterruptFlag
@@ -96,7 +96,7 @@ def cmd_sweep(args) -> int:
                     _record(out, result)
                 bar.update(n)
                 if time.perf_counter() - last_write > CHECKPOINT_S:
-                    write_table(table_path, _table(rows, keys))
+                    _checkpoint(table_path, rows, keys)
                     last_write = time.perf_counter()
         except KeyboardInterrupt:  # a second Ctrl-C: stop collecting, keep what ended
             interrupt.hit = True
@@ -107,9 +107,9 @@ def cmd_sweep(args) -> int:
     except KeyboardInterrupt:
         raise Interrupted("interrupted while writing the table; the last checkpoint of "
                           f"{table_path} is kept") from None
-    except OSError as exc:
-        raise InputError(table_path, f"cannot write the table ({exc.strerror or exc})") \
-            from None
+    except OSError as exc:  # the rows are computed: say what is on disk, exit 1
+        raise OutputError(f"cannot write the table {table_path} ({exc.strerror or exc}); "
+                          "its last checkpoint, if any, is kept") from None
     summary = summarise(rows, keys, len(rows) - len(kept), wall, table_path)
     if interrupt.hit:
         print(f"emrac-sim: interrupted: {summary['ran']} of {len(cases)} cases ended and "
@@ -123,11 +123,29 @@ def cmd_sweep(args) -> int:
     return EXIT_INTERRUPTED if interrupt.hit else EXIT_OK
 
 
+def _checkpoint(table_path: Path, rows: list[dict], keys: list[str]) -> None:
+    """The table so far; a failed write (a full disk) costs only the checkpoint: the rows
+    stay in memory for the final write."""
+    try:
+        write_table(table_path, _table(rows, keys))
+    except OSError as exc:
+        print(f"emrac-sim: warning: cannot write the checkpoint {table_path} "
+              f"({exc.strerror or exc}); the sweep goes on", file=sys.stderr)
+
+
 def _record(out: Path, result: dict) -> None:
+    """A chosen case's recording; one that cannot be written is one line, and the case's
+    row is kept."""
     from .commands import write_recording
 
     name = result["view"].name
-    write_recording(out / "recordings" / f"{name}.rrd", [(name, result["view"])])
+    path = out / "recordings" / f"{name}.rrd"
+    try:
+        write_recording(path, [(name, result["view"])])
+    except (OSError, RuntimeError) as exc:
+        reason = getattr(exc, "strerror", None) or " ".join(str(exc).split())[:120]
+        print(f"emrac-sim: warning: cannot write the recording {path} ({reason}); the "
+              "sweep goes on", file=sys.stderr)
 
 
 def summarise(rows: list[dict], keys: list[str], ran: int, wall: float,

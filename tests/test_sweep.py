@@ -225,3 +225,18 @@ def test_a_crashed_case_is_an_error_row_and_the_sweep_goes_on(six, capsys, monke
     assert [r["steering.delay"] for r in crashed] == [0.6, 0.6]
     assert all(r["error"] == "MemoryError: simulated crash" for r in crashed)
     assert rows[0]["status"] == "finished"
+
+
+def test_a_table_that_cannot_be_written_is_one_line_and_exit_1(six, capsys, monkeypatch):
+    import sim.sweep_command as command
+
+    monkeypatch.chdir(six)
+
+    def full(*_args, **_kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(command, "write_table", full)
+    assert main(["sweep", "six.toml", "--out", "full", "--quiet", "--jobs", "1"]) == 1
+    err = capsys.readouterr().err
+    assert "cannot write the table full/results.parquet (No space left on device)" in err
+    assert "Traceback" not in err and not (six / "full" / "results.parquet").exists()
