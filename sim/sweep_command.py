@@ -183,24 +183,29 @@ def _print_summary(s: dict) -> None:
 
 
 def _bench(args, spec, cases: list[Case], jobs: int) -> int:
-    """The cases one after another in this process, then as a sweep on the backend (its
-    table written too): cases per second of each, and the sweep's overhead, the share of
-    its workers' wall time not spent in cases (spawning, pickling, waiting, the table)."""
-    t0 = time.perf_counter()
-    sequential = [run_case(spec.scenario, c)["row"] for c in cases]
-    seq_wall = time.perf_counter() - t0
-
-    t0 = time.perf_counter()
-    with InterruptFlag() as interrupt:
-        it = iter_local(spec.scenario, cases, jobs, None, None, interrupt) \
-            if args.backend == "local" else \
-            iter_ray(spec.scenario, cases, args.address, None, None, interrupt)
-        pooled = [r["row"] for r in it]
-    if interrupt.hit:
-        raise Interrupted("interrupted during the benchmark; nothing was measured")
-    with tempfile.TemporaryDirectory() as tmp:  # the table's write counts as overhead too
-        write_table(Path(tmp) / "results.parquet", _table(pooled, spec.keys))
-    pool_wall = time.perf_counter() - t0
+    """The cases one after another in this process, and as a sweep on the backend (its
+    table written too), in two interleaved halves: cases per second of each, and the
+    sweep's overhead, the share of its workers' wall time not spent in cases (spawning,
+    pickling, waiting, the table)."""
+    # Two interleaved rounds (half the cases each, one after another and then as a sweep):
+    # a neighbour's load that comes and goes then weighs on both sides alike.
+    sequential, pooled, seq_wall, pool_wall = [], [], 0.0, 0.0
+    for part in (cases[0::2], cases[1::2]):
+        t0 = time.perf_counter()
+        sequential += [run_case(spec.scenario, c)["row"] for c in part]
+        seq_wall += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        with InterruptFlag() as interrupt:
+            it = iter_local(spec.scenario, part, jobs, None, None, interrupt) \
+                if args.backend == "local" else \
+                iter_ray(spec.scenario, part, args.address, None, None, interrupt)
+            rows = [r["row"] for r in it]
+        if interrupt.hit:
+            raise Interrupted("interrupted during the benchmark; nothing was measured")
+        with tempfile.TemporaryDirectory() as tmp:  # the table's write is overhead too
+            write_table(Path(tmp) / "results.parquet", _table(rows, spec.keys))
+        pool_wall += time.perf_counter() - t0
+        pooled += rows
     busy = sum(r["case_wall_s"] for r in pooled)
     same = {(r["case"], r.get("trace_sha256")) for r in sequential} == \
         {(r["case"], r.get("trace_sha256")) for r in pooled}
