@@ -1,5 +1,7 @@
-"""Builds the compiled tyre, a MuJoCo engine plugin (``sim/tyre/mf_tyre.c``), against the
-headers and library that the mujoco-core wheel ships. Everything else is in pyproject.toml.
+"""Builds the two compiled parts: the tyre, a MuJoCo engine plugin (``sim/tyre/mf_tyre.c``)
+against the headers and library that the mujoco-core wheel ships, and the projector's
+walks, a plain Python extension (``tracks/_projection.c``). Everything else is in
+pyproject.toml.
 """
 
 import os
@@ -11,8 +13,8 @@ from pathlib import Path
 from setuptools import Extension, setup
 from setuptools.command.build_ext import build_ext
 
-NEEDS = ("emrac-testbed: building the tyre plugin needs a C compiler (e.g. `apt-get install "
-         "gcc`); found no {}")
+NEEDS = ("emrac-testbed: building the tyre plugin and the projector needs a C compiler (e.g. "
+         "`apt-get install gcc`); found no {}")
 
 
 def _mujoco_dir() -> Path:
@@ -23,17 +25,28 @@ def _mujoco_dir() -> Path:
     return Path(list(spec.submodule_search_locations)[0])
 
 
+PLUGIN = "sim.tyre.libmf_tyre"
+
+
 class BuildPlugin(build_ext):
-    """A plain shared library (no Python module): MuJoCo loads it with
+    """The plugin is a plain shared library (no Python module): MuJoCo loads it with
     ``mj_loadPluginLibrary``."""
 
     def get_ext_filename(self, fullname: str) -> str:
-        return os.path.join(*fullname.split(".")) + ".so"
+        # Asked both with the full name and with its last part (distutils' build path).
+        if fullname in (PLUGIN, PLUGIN.rpartition(".")[2]):
+            return os.path.join(*fullname.split(".")) + ".so"
+        return super().get_ext_filename(fullname)
 
     def build_extension(self, ext: Extension) -> None:
         compiler = self.compiler.compiler_so[0]  # what setuptools will run (CC, or cc)
         if shutil.which(compiler) is None:
             sys.exit(NEEDS.format(repr(compiler)))
+        if ext.name != PLUGIN:
+            try:
+                return super().build_extension(ext)
+            except Exception as exc:
+                sys.exit(f"emrac-testbed: building {ext.name} failed: {exc}")
         mujoco_dir = _mujoco_dir()
         libraries = sorted(mujoco_dir.glob("libmujoco.so.*"))
         if not libraries or not (mujoco_dir / "include" / "mujoco" / "mjplugin.h").is_file():
@@ -46,9 +59,14 @@ class BuildPlugin(build_ext):
             sys.exit(f"emrac-testbed: building the tyre plugin failed: {exc}")
 
 
+# No floating-point contraction: the projector's results must equal the Python expressions
+# they replaced, bit for bit.
+FLAGS = ["-O2", "-std=c99", "-Wall", "-ffp-contract=off"]
+
 setup(
-    ext_modules=[Extension("sim.tyre.libmf_tyre", sources=["sim/tyre/mf_tyre.c"],
-                           extra_compile_args=["-O2", "-std=c99", "-Wall"],
-                           libraries=["m"])],
+    ext_modules=[Extension(PLUGIN, sources=["sim/tyre/mf_tyre.c"], extra_compile_args=FLAGS,
+                           libraries=["m"]),
+                 Extension("tracks._projection", sources=["tracks/_projection.c"],
+                           extra_compile_args=FLAGS, libraries=["m"])],
     cmdclass={"build_ext": BuildPlugin},
 )

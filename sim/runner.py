@@ -247,8 +247,11 @@ def tick_loop(exp: Experiment, meas: Measurement, record: Controller | None = No
     distance = 0.0
     # Bound methods and locals: the loop runs 100 times a simulated second, and attribute
     # lookups are a measurable share of its own cost.
+    # The compiled walks from the hint, each falling back (on None: nothing near the
+    # hint) to the projector's global search.
     read_state, project, offset_along = plant.state, projector.project, \
         projector.lateral_offset_along
+    project_near, offset_near = projector.project_near, projector.offset_near
     lookahead, reference_curvature = planner.distance_ahead_of_cg, planner.curvature
     speed_step, advance = speed_ctrl.step, plant.advance
     isfinite, cos, sin = math.isfinite, math.cos, math.sin
@@ -263,7 +266,8 @@ def tick_loop(exp: Experiment, meas: Measurement, record: Controller | None = No
                 break
             if timing:
                 t0 = clock()
-            s, offset, dpsi, hint = project(px, py, yaw, hint)
+            s, offset, dpsi, hint = project_near(px, py, yaw, hint) or \
+                project(px, py, yaw, hint)
             if raised:
                 offset = offset * bank_cos(s) + (pz - road_z(s)) * bank_sin(s)
             if closed and s < s_prev - 0.5 * length:
@@ -278,14 +282,18 @@ def tick_loop(exp: Experiment, meas: Measurement, record: Controller | None = No
             if -0.3 < dpsi < 0.3 and -2.0 < offset < 2.0:
                 cross_track = -offset / cos(dpsi)
             else:
-                cross_track, _ = offset_along(px, py, yaw, hint)
+                cross_track, _ = offset_near(px, py, yaw, hint) or \
+                    offset_along(px, py, yaw, hint)
             xi = lookahead(vx)
-            eta_la, hint_la = offset_along(px + xi * cos_yaw, py + xi * sin_yaw, yaw, hint_la)
+            ax, ay = px + xi * cos_yaw, py + xi * sin_yaw
+            eta_la, hint_la = offset_near(ax, ay, yaw, hint_la) or \
+                offset_along(ax, ay, yaw, hint_la)
             if raised:  # the look-ahead offset across the banked surface there too
                 eta_la *= secant[hint_la]
             if needs_front:
-                meas.front_axle_offset, _ = offset_along(px + lf * cos_yaw, py + lf * sin_yaw,
-                                                         yaw, hint)
+                fx, fy = px + lf * cos_yaw, py + lf * sin_yaw
+                meas.front_axle_offset, _ = offset_near(fx, fy, yaw, hint) or \
+                    offset_along(fx, fy, yaw, hint)
             if timing:
                 t1 = clock()
                 t_proj += t1 - t0

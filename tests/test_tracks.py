@@ -150,6 +150,39 @@ def test_cross_track_error_on_a_straight_is_the_offset():
     assert offset == pytest.approx(1.0 / math.cos(math.radians(30)), abs=1e-9)
 
 
+def test_compiled_walks_wrap_clamp_and_hand_far_hints_back(gaydon, brands):
+    """The compiled walks read hints as Python's index arithmetic does (a closed track
+    wraps, an open one clamps; numpy integers are indices too), and answer None where the
+    foot lies beyond their reach, which the projector then finds by a global search."""
+    loop = TrackProjector(brands)
+    n = brands.size
+    far = n // 2  # half a lap from sample 0: beyond a walk's reach
+    x, y = _points_at(brands, float(brands.s[far]) + 0.2, -0.5)
+    x, y, psi = float(x), float(y), float(brands.heading[far])
+    here = loop.project_near(x, y, psi, far)
+    assert here is not None
+    assert loop.project_near(x, y, psi, far + n) == here
+    assert loop.project_near(x, y, psi, np.int64(far - n)) == here
+    assert loop.offset_near(x, y, psi, far - 3 * n) == loop.offset_near(x, y, psi, far)
+    line = TrackProjector(gaydon)
+    m = gaydon.size
+    assert line.project_near(0.0, 0.0, 0.0, -m) == line.project_near(0.0, 0.0, 0.0, 0)
+    end_x, end_y = float(gaydon.x[-1]), float(gaydon.y[-1])
+    assert line.project_near(end_x, end_y, 0.0, 10 * m) == \
+        line.project_near(end_x, end_y, 0.0, m - 2)
+    # From a hint half a lap away: None, and found again globally.
+    assert loop.project_near(x, y, psi, 0) is None
+    p = loop.project(x, y, psi, hint=0)
+    assert p.s == pytest.approx(float(brands.s[far]) + 0.2, abs=0.01)
+    assert p.lateral_offset == pytest.approx(-0.5, abs=0.01)
+    assert loop.offset_near(x, y, psi, 0) is None
+    offset, i = loop.lateral_offset_along(x, y, psi, 0)
+    assert offset == pytest.approx(0.5, abs=0.01) and abs(i - far) <= 1
+    with pytest.raises(ValueError, match="kappa has 2 samples"):
+        tracks.projection.Walker([0.0, 1.0, 2.0], [0.0] * 3, [0.0] * 3, [0.0] * 2,
+                                 [0.0, 1.0, 2.0], False, 2.0)
+
+
 def test_speed_profile_respects_its_limits(gaydon):
     limits = tracks.SpeedLimits()
     prof = tracks.speed_profile(gaydon, limits)
