@@ -6,6 +6,11 @@
     φN = KN ye / (|ye| + ε)      K̇N  = αN |ye|   − σN KN,   0 ≤ KN ≤ KN,max
     u  = δf,des = sat(K x + KR κref + φN)
 
+α, β and αN are weighted by w ∈ [0, 1], the share of the lateral acceleration the linear
+model predicts that the car delivers (``linear_weight``): adaptation acts where the plant
+behaves like the model it was derived for, and leaks back to the design where the tyres
+have left their linear range (docs/emrac.md, "Where the model holds").
+
 The nominal design (K0, KR0, Am, Bm, Ce) is scheduled on speed, and the integral gains
 adapt their deviation from it (ΔK = KI − K0(vx)), so σ-modification leaks that deviation
 to zero and scheduling keeps working. Gains are clamped element-wise (|ΔK| ≤ b|K0|),
@@ -36,7 +41,13 @@ from .model import VehicleParams, saturate_steering
 class AdaptationGains:
     """α (``alpha``), β = ``beta_ratio``·α, αN (``switching_rate``), σ (``leakage``, 1/s),
     σN (``switching_leakage``, 1/s), ε (``switching_width``), KN,max (``switching_gain_max``,
-    rad), the element-wise bound factor b (``gain_bound``) and ``freeze_speed`` (m/s)."""
+    rad), the element-wise bound factor b (``gain_bound``) and ``freeze_speed`` (m/s).
+
+    The linear-range weight w: ρ = ⟨ay⟩/⟨ay,lin⟩, the measured lateral acceleration over
+    the model's prediction at the measured slip angles, both low-passed over
+    ``linear_share_window`` (s) and judged where |⟨ay,lin⟩| ≥ ``linear_share_min_accel``
+    (m/s²); w rises linearly from 0 at ρ = ``linear_share_low`` to 1 at
+    ``linear_share_high``. ``linear_share_high`` = 0 turns the weighting off (w = 1)."""
 
     alpha: float = 1.0
     beta_ratio: float = 0.1
@@ -47,6 +58,10 @@ class AdaptationGains:
     switching_gain_max: float = 0.02
     gain_bound: float = 3.0
     freeze_speed: float = 3.0
+    linear_share_low: float = 0.8
+    linear_share_high: float = 0.9
+    linear_share_window: float = 2.0
+    linear_share_min_accel: float = 0.5
 
     def __post_init__(self) -> None:
         for name, value in self.__dict__.items():
@@ -54,12 +69,20 @@ class AdaptationGains:
                 raise ValueError(f"{name} must be a finite number ≥ 0, got {value!r}")
         if self.switching_width <= 0:
             raise ValueError("switching_width ε must be > 0")
+        if self.linear_share_high > 0:
+            if not self.linear_share_low < self.linear_share_high:
+                raise ValueError("linear_share_low must be below linear_share_high (or "
+                                 "linear_share_high 0: no weighting)")
+            if self.linear_share_window <= 0:
+                raise ValueError("linear_share_window must be > 0 s")
 
 
 def _record_layout(n: int) -> dict[str, tuple[int, ...]]:
-    """x, xm, xe (= xm − x), ye, K, KR, KN, φN, u, ΔK, ΔKR: the per-tick record."""
+    """x, xm, xe (= xm − x), ye, K, KR, KN, φN, u, ΔK, ΔKR, the linear share ρ (1 where
+    not judged) and the weight w: the per-tick record."""
     return {"x": (n,), "xm": (n,), "xe": (n,), "ye": (), "K": (n,), "KR": (), "KN": (),
-            "phi": (), "u": (), "delta_K": (n,), "delta_KR": ()}
+            "phi": (), "u": (), "delta_K": (n,), "delta_KR": (), "linear_share": (),
+            "linear_weight": ()}
 
 
 def _propagate(phi: list, gamma: list, xm: list, kappa: float, n: int) -> list:
@@ -155,6 +178,13 @@ class Emrac:
         self._beta = g.beta_ratio * g.alpha if self.adapt else 0.0
         self._limit = self.params.steer_limit
         self._max_step = self.params.steer_rate_limit * T
+        # The linear-range weight: the model's axle stiffnesses per unit mass, and the
+        # low-pass's decay per tick.
+        p = self.params
+        self._weighted = g.linear_share_high > 0
+        self._cf_m = p.cornering_stiffness_front / p.mass
+        self._cr_m = p.cornering_stiffness_rear / p.mass
+        self._share_decay = math.exp(-T / g.linear_share_window) if self._weighted else 0.0
 
     # -- interface -----------------------------------------------------------------------
     def reset(self) -> None:
@@ -172,6 +202,10 @@ class Emrac:
         self.reference_curvature = 0.0
         self.saturated = False
         self._kappa_prev = 0.0
+        self._vy_prev: float | None = None
+        self._ay_mean = self._ay_lin_mean = 0.0  # ⟨ay⟩ and ⟨ay,lin⟩
+        self.linear_share = 1.0
+        self.linear_weight = 1.0
         self._eta = self._dpsi = 0.0
         self._started = False
         self.record_row = [0.0] * record_width(self._layout)
@@ -203,12 +237,14 @@ class Emrac:
             self._xm = list(x)  # the reference model starts where the car is
             self._started = True
         xm = self._xm
-        # 2.–3. Model-following error and adaptation.
+        # 2.–3. Model-following error and adaptation, weighted by how linear the car is.
         xe = list(map(sub, xm, x))
         ye = sum(map(mul, Ce, xe))
+        w = self._linear_weight(m) if self._weighted else 1.0
+        wye = w * ye
         dk = self._dk
         if self.adapt and vx >= g.freeze_speed and not self.saturated:
-            leak, c = self._leak, self._rate * ye
+            leak, c = self._leak, self._rate * wye
             for k in range(n):
                 v = dk[k] * leak + c * x[k]
                 b = bound[k]
@@ -216,7 +252,7 @@ class Emrac:
             dkr = self.delta_reference_gain * leak + c * kappa
             b = kr_bound
             self.delta_reference_gain = b if dkr > b else (-b if dkr < -b else dkr)
-            kn = self.switching_gain * self._switch_leak + self._switch_rate * abs(ye)
+            kn = self.switching_gain * self._switch_leak + self._switch_rate * abs(wye)
             kn_max = g.switching_gain_max
             self.switching_gain = 0.0 if kn < 0.0 else (kn_max if kn > kn_max else kn)
         else:
@@ -226,7 +262,7 @@ class Emrac:
                 dk[k] = b if v > b else (-b if v < -b else v)
             v, b = self.delta_reference_gain, kr_bound
             self.delta_reference_gain = b if v > b else (-b if v < -b else v)
-        by = self._beta * ye
+        by = self._beta * wye
         K = [k0 + d + by * xk for k0, d, xk in zip(K0, dk, x, strict=True)]
         KR = KR0 + self.delta_reference_gain + by * kappa
         phi = self.switching_gain * ye / (abs(ye) + g.switching_width)
@@ -241,8 +277,29 @@ class Emrac:
         self._kappa_prev = kappa
         # The record (x and xm as used this tick: xe = xm − x).
         self.record_row = [*x, *xm, *xe, ye, *K, KR, self.switching_gain, phi, u, *dk,
-                           self.delta_reference_gain]
+                           self.delta_reference_gain, self.linear_share, w]
         return u
+
+    def _linear_weight(self, m: Measurement) -> float:
+        """w from ρ = ⟨ay⟩/⟨ay,lin⟩: ay = v̇y + vx·rz (v̇y by the last tick's difference),
+        ay,lin = (Cf·αf + Cr·αr)/m at the measured slips αf = δ − (vy + lf·rz)/vx and
+        αr = (lr·rz − vy)/vx, with the model's own Cf, Cr, m, lf, lr."""
+        g, p, vx, vy, r = self.gains, self.params, m.vx, m.vy, m.yaw_rate
+        previous, self._vy_prev = self._vy_prev, vy
+        if previous is None or vx < 1.0:  # no difference yet, or too slow for slips
+            return self.linear_weight
+        ay = (vy - previous) / self.period + vx * r
+        ay_lin = (self._cf_m * (m.steering - (vy + p.lf * r) / vx) +
+                  self._cr_m * (p.lr * r - vy) / vx)
+        a = self._share_decay
+        self._ay_mean = a * self._ay_mean + (1.0 - a) * ay
+        self._ay_lin_mean = lin = a * self._ay_lin_mean + (1.0 - a) * ay_lin
+        if abs(lin) < g.linear_share_min_accel:  # too little cornering to judge: keep w
+            return self.linear_weight
+        rho = self.linear_share = self._ay_mean / lin
+        w = (rho - g.linear_share_low) / (g.linear_share_high - g.linear_share_low)
+        self.linear_weight = w = 0.0 if w < 0.0 else (1.0 if w > 1.0 else w)
+        return w
 
     def _lattice_index(self, vx: float) -> int:
         """The nearest lattice row to ``vx`` (the ends hold beyond the grid)."""

@@ -137,6 +137,10 @@ SCHEMA: dict[str, Any] = {
         "switching_gain_max": Field("float", 0.02, 0.0, 1.0, unit="rad"),
         "gain_bound": Field("float", 3.0, 0.0, 100.0),
         "freeze_speed": Field("float", 3.0, 0.0, 50.0, unit="m/s"),
+        "linear_share_low": Field("float", 0.8, 0.0, 10.0),
+        "linear_share_high": Field("float", 0.9, 0.0, 10.0),
+        "linear_share_window": Field("float", 2.0, 0.0, 100.0, lo_open=True, unit="s"),
+        "linear_share_min_accel": Field("float", 0.5, 0.0, 100.0, unit="m/s²"),
     },
     "lookahead": {
         "time": _pos(0.6, "s", 10.0),
@@ -325,6 +329,11 @@ def _cross_checks(source: str, v: dict) -> None:
     if len(weights) != 5:
         raise InputError(source, f"expected 5 weights (vy, rz, ηe, Δψ, δa), found "
                          f"{len(weights)}", "design.state_weights")
+    ad = v["adaptation"]
+    if ad["linear_share_high"] > 0 and ad["linear_share_low"] >= ad["linear_share_high"]:
+        raise InputError(source, f"linear_share_low {ad['linear_share_low']:g} must be below "
+                         f"linear_share_high {ad['linear_share_high']:g} (or set "
+                         "linear_share_high = 0: no weighting)", "adaptation.linear_share_low")
     if v["speed"]["v_start"] > v["speed"]["v_max"]:
         raise InputError(source, "v_start exceeds v_max", "speed.v_start")
 

@@ -21,6 +21,13 @@ MISMATCHED = dataclasses.replace(NOMINAL, cornering_stiffness_front=0.7 * 140e3,
                                  actuator_time_constant=1.25 * 0.1)
 
 
+# The law's terms are tested on the linear plant with the linear-range weight off: the
+# mismatched model's tyres deliver 70 % of its force, which the weight cannot tell from
+# saturating tyres (it would turn adaptation off; tested below on its own).
+def law(**gains) -> AdaptationGains:
+    return AdaptationGains(linear_share_high=0.0, **gains)
+
+
 def _planner():
     return LookAheadPlanner(LookAhead(), NOMINAL.lr, NOMINAL.max_curvature)
 
@@ -44,7 +51,7 @@ def test_sigma_modification_bounds_the_gains_under_a_persistent_disturbance():
     integrate the error until their clamp stops them."""
     results = {}
     for leakage in (0.05, 0.0):
-        ctrl = Emrac(NOMINAL, gains=AdaptationGains(leakage=leakage))
+        ctrl = Emrac(NOMINAL, gains=law(leakage=leakage))
         run = simulate(ctrl, NOMINAL, _planner(), lambda s: 0.0, 400.0,
                        side_acceleration=0.5, record_every=100)
         results[leakage] = (ctrl, np.abs(run.records["delta_K"]).max(axis=1))
@@ -61,14 +68,14 @@ def test_sigma_modification_bounds_the_gains_under_a_persistent_disturbance():
 def test_the_proportional_term_beta_cuts_the_model_following_error():
     """β·ye acts at once, before the integral has moved: at α = 10 (β = 1) it cuts the
     RMS model-following error by more than 5 %."""
-    _, with_beta = _corners(AdaptationGains(alpha=10.0, beta_ratio=0.1))
-    _, without = _corners(AdaptationGains(alpha=10.0, beta_ratio=0.0))
+    _, with_beta = _corners(law(alpha=10.0, beta_ratio=0.1))
+    _, without = _corners(law(alpha=10.0, beta_ratio=0.0))
     assert _ye(with_beta)[1] < 0.95 * _ye(without)[1]
 
 
 def test_the_switching_action_cuts_the_peak_error():
-    _, switching = _corners(AdaptationGains())
-    _, none = _corners(AdaptationGains(switching_rate=0.0))
+    _, switching = _corners(law())
+    _, none = _corners(law(switching_rate=0.0))
     assert switching.records["KN"].max() > 1e-3  # it acted
     assert _ye(switching)[0] < 0.9 * _ye(none)[0]
 
@@ -76,7 +83,7 @@ def test_the_switching_action_cuts_the_peak_error():
 def test_the_gain_clamps_and_the_switching_cap_hold_when_driven_to_them():
     """A hundredfold adaptation rate and switching rate drive ΔK, ΔKR and KN onto their
     bounds; they must sit on them, never past."""
-    ctrl, run = _corners(AdaptationGains(alpha=100.0, switching_rate=5.0), repeats=2)
+    ctrl, run = _corners(law(alpha=100.0, switching_rate=5.0), repeats=2)
     d = ctrl.schedule.at(15.0)
     bound = ctrl.gains.gain_bound * np.abs(d["K0"])
     dk = np.abs(run.records["delta_K"])
@@ -126,3 +133,54 @@ def test_on_a_slow_actuator_every_part_of_the_law_is_needed(slow_lag, change):
     else:
         broken = sim.run("beyond-slow-lag", change)
     assert broken.status in ("spun", "left_road"), (change, broken.status)
+
+
+def test_the_linear_weight_reads_the_share_of_the_models_force():
+    """On the linear plant the weight sees what share of the model's lateral acceleration
+    the car delivers: the model's own tyres (ρ ≈ 1) adapt at full weight, tyres 30 %
+    softer than the model's (ρ ≈ 0.7) not at all, and there the gains stay at the design
+    while the unweighted law moves them."""
+    kappa, length = corner_profile(repeats=2)
+
+    def drive(plant, gains):
+        ctrl = Emrac(NOMINAL, gains=gains)
+        return simulate(ctrl, plant, _planner(), kappa, length / 15.0,
+                        transport_delay_ticks=3)
+
+    same = drive(NOMINAL, AdaptationGains())
+    cornering = np.abs(same.records["linear_share"] - 1.0) > 1e-12  # judged ticks
+    assert cornering.mean() > 0.3
+    share = same.records["linear_share"][cornering]
+    assert share.min() > 0.95 and share.max() < 1.05
+    assert same.records["linear_weight"].min() == 1.0
+    softer = drive(MISMATCHED, AdaptationGains())
+    share = softer.records["linear_share"][cornering]
+    assert 0.6 < np.median(share) < 0.8
+    assert softer.records["linear_weight"][cornering].max() == 0.0
+    # What moved them is the first corner's entry, before ⟨ay,lin⟩ was large enough to
+    # judge (w starts at 1).
+    weighted = np.abs(softer.records["delta_K"]).max()
+    unweighted = np.abs(drive(MISMATCHED, law()).records["delta_K"]).max()
+    assert weighted < 0.2 * unweighted, (weighted, unweighted)
+
+
+@pytest.mark.parametrize("scenario", ["beyond-grip", "beyond-stiffness"])
+def test_where_the_tyres_leave_the_model_emrac_does_no_worse_than_its_design(scenario):
+    """The slide on μ 0.3 and a model twice as stiff as the car: the thesis's law spins in
+    both while its own design (lqr) finishes; weighted by the linear share, EMRAC finishes
+    within 5 % of the design's ηxt RMS."""
+    weighted = sim.run(scenario)
+    lqr = sim.run(scenario, controller="lqr")
+    thesis = sim.run(scenario, {"adaptation.linear_share_high": 0.0})
+    assert lqr.status == "finished"
+    assert weighted.status == "finished"
+    assert weighted.metrics["cross_track_rms_m"] <= 1.05 * lqr.metrics["cross_track_rms_m"]
+    assert thesis.status in ("spun", "left_road")
+    assert min(weighted.trace["ctrl_linear_weight"].to_pylist()) == 0.0  # it did act
+
+
+def test_the_linear_weight_covers_the_proportional_term():
+    """β·ye acts at once, so it must be weighted too: with β ten times the default the
+    slide on μ 0.3 still finishes (with β unweighted it spins at 898 m)."""
+    strong = sim.run("beyond-grip", {"adaptation.beta_ratio": 1.0})
+    assert strong.status == "finished", strong.status

@@ -159,10 +159,15 @@ def _corner_peaks(run, n_corners, length):
     return np.array([np.abs(run.records["ye"][segment == i]).max() for i in range(n_corners)])
 
 
+# The thesis's law, without the linear-range weight: on this plant (tyres 30 % softer
+# than the model's) the weight would hold adaptation off (tests/test_adaptation.py).
+UNWEIGHTED = emrac.AdaptationGains(linear_share_high=0.0)
+
+
 def test_mismatched_plant_stays_stable_and_learns_from_corner_to_corner():
     n = 6
     kappa, length = corner_profile(repeats=n)
-    ctrl = Emrac(NOMINAL)
+    ctrl = Emrac(NOMINAL, gains=UNWEIGHTED)
     run = simulate(ctrl, MISMATCHED, planner_for(NOMINAL), kappa, length / 15.0,
                    transport_delay_ticks=3)
     peaks = _corner_peaks(run, n, length)
@@ -179,7 +184,7 @@ def test_mismatched_plant_stays_stable_and_learns_from_corner_to_corner():
 @pytest.mark.slow
 def test_ten_thousand_seconds_keep_gains_bounded():
     kappa, length = corner_profile(repeats=6)
-    ctrl = Emrac(NOMINAL)
+    ctrl = Emrac(NOMINAL, gains=UNWEIGHTED)
     run = simulate(ctrl, MISMATCHED, planner_for(NOMINAL), kappa, 10_000.0,
                    transport_delay_ticks=3, record_every=10)
     d = ctrl.schedule.at(15.0)
