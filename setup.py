@@ -1,7 +1,7 @@
-"""Builds the two compiled parts: the tyre, a MuJoCo engine plugin (``sim/tyre/mf_tyre.c``)
-against the headers and library that the mujoco-core wheel ships, and the projector's
-walks, a plain Python extension (``tracks/_projection.c``). Everything else is in
-pyproject.toml.
+"""Builds the compiled parts: the tyre, a MuJoCo engine plugin (``sim/tyre/mf_tyre.c``)
+against the headers and library that the mujoco-core wheel ships, and two plain Python
+extensions for the closed loop's tick, the projector's walks (``tracks/_projection.c``)
+and the car's state reader (``sim/_state.c``). Everything else is in pyproject.toml.
 """
 
 import os
@@ -13,8 +13,8 @@ from pathlib import Path
 from setuptools import Extension, setup
 from setuptools.command.build_ext import build_ext
 
-NEEDS = ("emrac-testbed: building the tyre plugin and the projector needs a C compiler (e.g. "
-         "`apt-get install gcc`); found no {}")
+NEEDS = ("emrac-testbed: building the tyre plugin and the tick's C parts needs a C compiler "
+         "(e.g. `apt-get install gcc`); found no {}")
 
 
 def _mujoco_dir() -> Path:
@@ -67,6 +67,8 @@ setup(
     ext_modules=[Extension(PLUGIN, sources=["sim/tyre/mf_tyre.c"], extra_compile_args=FLAGS,
                            libraries=["m"]),
                  Extension("tracks._projection", sources=["tracks/_projection.c"],
-                           extra_compile_args=FLAGS, libraries=["m"])],
+                           extra_compile_args=FLAGS, libraries=["m"]),
+                 Extension("sim._state", sources=["sim/_state.c"], extra_compile_args=FLAGS,
+                           libraries=["m"])],
     cmdclass={"build_ext": BuildPlugin},
 )

@@ -1,14 +1,17 @@
-"""The car in a compiled scene: reading its state from qpos/qvel and applying commands."""
+"""The car in a compiled scene: reading its state from qpos/qvel (in C, ``_state.c``) and
+applying commands."""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import mujoco
 import numpy as np
 
+from ._state import Reader
 from .scene import FRONT
 from .tyres import WHEELS
 
@@ -78,6 +81,11 @@ class Car:
         # Views into MjData, made once: each attribute access would build a new array.
         self._qpos_view, self._qvel_view = data.qpos, data.qvel
         self._qacc_view, self._ctrl = data.qacc, data.ctrl
+        # The state's fields as a plain tuple, read in C (the closed loop's reader;
+        # ``state`` wraps the same tuple as a VehicleState).
+        self.read_state: Callable[[], tuple] = Reader(
+            data.qpos, data.qvel, data.qacc, self._qpos, self._qvel, tuple(self._steer_q),
+            tuple(self._spin_v)).read
         self.geometry = self._measure_geometry()
         self._wheelbase, self._half_track = self.geometry.wheelbase, 0.5 * self.geometry.track_width
 
@@ -115,37 +123,8 @@ class Car:
 
     # -- state ---------------------------------------------------------------------------
     def state(self) -> VehicleState:
-        # Plain floats: numpy scalar arithmetic is several times slower per operation.
-        q, v = self._qpos_view.tolist(), self._qvel_view.tolist()
-        a = self._qacc_view.tolist()
-        i, j = self._qpos, self._qvel
-        qw, qx, qy, qz = q[i + 3], q[i + 4], q[i + 5], q[i + 6]
-        # Body axes in world coordinates (columns of the rotation matrix).
-        r00 = 1 - 2 * (qy * qy + qz * qz)
-        r10 = 2 * (qx * qy + qw * qz)
-        r20 = 2 * (qx * qz - qw * qy)
-        r01 = 2 * (qx * qy - qw * qz)
-        r11 = 1 - 2 * (qx * qx + qz * qz)
-        r21 = 2 * (qy * qz + qw * qx)
-        r22 = 1 - 2 * (qx * qx + qy * qy)
-        wx, wy, wz = v[j], v[j + 1], v[j + 2]
-        ax, ay, az = a[j], a[j + 1], a[j + 2]
-        steer = 0.5 * (q[self._steer_q[0]] + q[self._steer_q[1]])
-        s = self._spin_v
-        # In field order (x, y, z, yaw, roll, pitch, ...), built in C: the NamedTuple's own
-        # __new__ is Python code.
-        return tuple.__new__(VehicleState, (
-            q[i], q[i + 1], q[i + 2],
-            math.atan2(r10, r00),
-            math.atan2(r21, r22),
-            -math.asin(-1.0 if r20 < -1.0 else (1.0 if r20 > 1.0 else r20)),
-            r00 * wx + r10 * wy + r20 * wz,
-            r01 * wx + r11 * wy + r21 * wz,
-            v[j + 5],
-            steer,
-            r01 * ax + r11 * ay + r21 * az,
-            (v[s[0]], v[s[1]], v[s[2]], v[s[3]]),
-        ))
+        # Built in C: the NamedTuple's own __new__ is Python code.
+        return tuple.__new__(VehicleState, self.read_state())
 
     # -- commands ------------------------------------------------------------------------
     def ackermann(self, steering: float) -> tuple[float, float]:

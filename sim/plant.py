@@ -35,6 +35,7 @@ class Plant:
         self.car = Car(self.model, self.data)
         # The car's state reader itself, not a method wrapping it: one call less a tick.
         self.state: Callable[[], VehicleState] = self.car.state
+        self.read_state: Callable[[], tuple] = self.car.read_state  # the same, a plain tuple
         self.static_loads = static_wheel_loads(self.model)
         self.tyres = TyreModel(self.model, self.data, tyres, params, self.static_loads)
         self._chassis = self.model.body("chassis").id

@@ -249,7 +249,7 @@ def tick_loop(exp: Experiment, meas: Measurement, record: Controller | None = No
     # lookups are a measurable share of its own cost.
     # The compiled walks from the hint, each falling back (on None: nothing near the
     # hint) to the projector's global search.
-    read_state, project, offset_along = plant.state, projector.project, \
+    read_state, project, offset_along = plant.read_state, projector.project, \
         projector.lateral_offset_along
     project_near, offset_near = projector.project_near, projector.offset_near
     lookahead, reference_curvature = planner.distance_ahead_of_cg, planner.curvature

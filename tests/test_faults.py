@@ -64,9 +64,9 @@ def test_a_non_finite_state_ends_the_run(monkeypatch):
     def poisoned():
         calls["k"] += 1
         st = state()
-        return st._replace(yaw_rate=math.inf) if calls["k"] > 200 else st
+        return tuple(st._replace(yaw_rate=math.inf) if calls["k"] > 200 else st)
 
-    monkeypatch.setattr(exp.plant, "state", poisoned)
+    monkeypatch.setattr(exp.plant, "read_state", poisoned)  # what the closed loop reads
     result = run(exp)
     assert result.status == "non_finite"
     assert result.trace.ticks == 200

@@ -168,6 +168,47 @@ def test_state_comes_from_qpos_and_qvel():
     assert all(w > 0 for w in st.wheel_speeds)
 
 
+def test_the_compiled_state_reader_agrees_with_mujocos_own_kinematics():
+    """The state read in C (``sim/_state.c``) against MuJoCo's own rotation matrix and a
+    numpy projection, while the car rolls, pitches and yaws through a steady circle."""
+    plant = Plant(None, PlantSettings())
+    plant.place(1.0, 2.0, -0.4, 15.0)
+    for _ in range(200):
+        plant.advance(0.05, 300.0, (1.0,) * 4, 5)
+    m, d = plant.model, plant.data
+    mujoco.mj_kinematics(m, d)  # xmat from the current qpos (mj_step leaves it stale)
+    body = m.body("chassis").id
+    rot = d.xmat[body].reshape(3, 3)  # columns: the body axes in world coordinates
+    st = plant.state()
+    joint = m.joint("chassis")
+    i, j = int(joint.qposadr[0]), int(joint.dofadr[0])
+    np.testing.assert_allclose((st.x, st.y, st.z), d.qpos[i:i + 3], rtol=0, atol=0)
+    assert st.yaw == pytest.approx(math.atan2(rot[1, 0], rot[0, 0]), abs=1e-12)
+    assert st.roll == pytest.approx(math.atan2(rot[2, 1], rot[2, 2]), abs=1e-12)
+    assert st.pitch == pytest.approx(-math.asin(rot[2, 0]), abs=1e-12)
+    assert abs(st.roll) > 1e-3 and abs(st.pitch) > 1e-5  # all three angles exercised
+    body_v = rot.T @ d.qvel[j:j + 3]
+    assert (st.vx, st.vy) == pytest.approx(tuple(body_v[:2]), abs=1e-12)
+    assert st.lateral_accel == pytest.approx(float((rot.T @ d.qacc[j:j + 3])[1]), abs=1e-12)
+    assert st.yaw_rate == d.qvel[j + 5]
+    steer = [d.qpos[m.joint(f"steer_{w}").qposadr[0]] for w in ("fl", "fr")]
+    assert st.steering == pytest.approx(0.5 * (steer[0] + steer[1]), abs=0)
+    assert st.wheel_speeds == tuple(d.qvel[m.joint(f"spin_{w}").dofadr[0]]
+                                    for w in ("fl", "fr", "rl", "rr"))
+    assert plant.read_state() == tuple(st)
+
+
+def test_the_state_reader_refuses_arrays_it_cannot_read():
+    from sim._state import Reader
+    qpos, qvel = np.zeros(20), np.zeros(19)
+    with pytest.raises(TypeError, match="float64"):
+        Reader(qpos.astype(np.float32), qvel, qvel, 0, 0, (7, 8), (9, 10, 11, 12))
+    with pytest.raises(IndexError, match="spin_v index 19"):
+        Reader(qpos, qvel, qvel, 0, 0, (7, 8), (9, 10, 11, 19))
+    with pytest.raises(ValueError, match="differ in length"):
+        Reader(qpos, qvel, np.zeros(5), 0, 0, (7, 8), (9, 10, 11, 12))
+
+
 @pytest.mark.parametrize("mode", ["mf", "linear", "contact"])
 def test_same_inputs_replay_bit_identically(mode):
     def drive():
