@@ -328,3 +328,15 @@ def test_a_relative_model_path_from_the_command_line_is_read_from_the_working_fo
     err = _run_case(tmp_path, capsys, ["run", "--set", 'vehicle.model="car.xml"',
                                        "--no-record"])
     assert "car.xml: invalid MJCF" in err and "no such model file" not in err
+
+
+def test_an_input_error_crosses_a_process_boundary():
+    """Raised in a worker process (a sweep's or compare's pool), the error arrives whole."""
+    import pickle
+
+    from tracks import InputError
+    error = pickle.loads(pickle.dumps(InputError("spec.toml", "expected a number", "axes.mu")))
+    assert isinstance(error, InputError)
+    assert (error.source, error.message, error.location) == ("spec.toml", "expected a number",
+                                                             "axes.mu")
+    assert str(error) == "spec.toml:axes.mu: expected a number"

@@ -20,6 +20,11 @@ class InputError(ValueError):
         where = self.source if location is None else f"{self.source}:{location}"
         super().__init__(f"{where}: {message}")
 
+    def __reduce__(self):
+        # Rebuilt from its own arguments: the default would pass only the joined line, and
+        # an error raised in a worker process could not cross back to the parent.
+        return type(self), (self.source, self.message, self.location)
+
 
 class InputWarning(UserWarning):
     """Input that loads but deserves the user's attention (e.g. a self-crossing track)."""
