@@ -24,7 +24,8 @@ LAYOUT = [
     "/world/car/wheel_fl", "/world/car/wheel_fr", "/world/car/wheel_rl", "/world/car/wheel_rr",
     "/world/car_path", "/emrac/states/vy", "/emrac/states/rz", "/emrac/states/eta_e",
     "/emrac/states/dpsi", "/emrac/states/delta", "/emrac/gains/state",
-    "/emrac/gains/reference", "/emrac/gains/switching", "/emrac/switching", "/steering",
+    "/emrac/gains/reference", "/emrac/gains/switching", "/emrac/gains/linear_weight",
+    "/emrac/switching", "/steering",
     "/curvature", "/speed", "/tracking/cross_track_error",
     "/vehicle/tyres/load", "/vehicle/tyres/lateral_force", "/vehicle/tyres/longitudinal_force",
     "/vehicle/tyres/slip_angle", "/vehicle/tyres/slip_ratio",
@@ -175,7 +176,7 @@ def test_time_series_show_the_whole_run_on_load():
     from viz.recorder import blueprint
 
     views = list(_views(blueprint([""], tracks.gaydon(), tyres=True).root_container))
-    assert len(views) == 18  # 5 states, 2 + 2 + 2, 3 gains, 5 tyres
+    assert len(views) == 19  # 5 states, 2 + 2 + 2, 3 gains and the linear weight, 5 tyres
     for view in views:
         ranges = view.properties["VisibleTimeRanges"].ranges.as_arrow_array().to_pylist()
         assert {r["timeline"] for r in ranges} == {"sim_time", "tick"}, view.name

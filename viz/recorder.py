@@ -5,9 +5,9 @@ Everything is buffered in numpy during the run and sent afterwards with ``send_c
 (docs/design.md): ``world/track/{road,verge,markings,centreline,start_line}``, ``world/car``
 (per-tick pose) with ``body`` and four ``wheel_*`` (front wheels steer), ``world/car_path``,
 ``emrac/states/<name>`` (reference model red, vehicle blue, error orange),
-``emrac/gains/...``, ``emrac/switching``, ``steering``, ``curvature``, ``speed``,
-``tracking/cross_track_error``. Several runs go under ``cases/<name>/`` of one recording so
-that they overlay in the comparison panels.
+``emrac/gains/...`` (with ``linear_weight``: ρ and w), ``emrac/switching``, ``steering``,
+``curvature``, ``speed``, ``tracking/cross_track_error``. Several runs go under
+``cases/<name>/`` of one recording so that they overlay in the comparison panels.
 """
 
 from __future__ import annotations
@@ -159,6 +159,11 @@ def _series(run: RunView, full: bool = True, case_colour=None) -> Iterator[Serie
         yield "emrac/gains/reference", c["ctrl_KR"], ["KR (rad·m)"], [BLUE]
         yield "emrac/gains/switching", c["ctrl_KN"], ["KN (rad)"], [PURPLE]
         yield "emrac/switching", np.abs(c["ctrl_phi"]), ["‖φN‖ (rad)"], [PURPLE]
+        if "ctrl_linear_weight" in c:  # how linear the car is, and the adaptation's weight
+            yield ("emrac/gains/linear_weight",
+                   np.stack([c["ctrl_linear_share"], c["ctrl_linear_weight"]], axis=1),
+                   ["ρ: share of the model's ay delivered", "w: adaptation weight"],
+                   [GREY, GREEN])
     if full:  # any other controller's own signals, one entity each
         for signal, values in controller_columns(c).items():
             values = np.asarray(values, dtype=np.float64).reshape(len(c["time"]), -1)
@@ -376,7 +381,9 @@ def blueprint(bases: list[str], track: tracks.Centreline | None = None,
                      ts(f"/{b}speed", "Speed"), name="Cross-track error"),
         rrb.Grid(ts(f"/{b}emrac/gains/state", "State gains K"),
                  ts(f"/{b}emrac/gains/reference", "Reference gain KR"),
-                 ts(f"/{b}emrac/gains/switching", "Switching gain KN"), name="Adaptive gains"),
+                 ts(f"/{b}emrac/gains/switching", "Switching gain KN"),
+                 ts(f"/{b}emrac/gains/linear_weight", "Linear share ρ and weight w"),
+                 name="Adaptive gains"),
     ]
     if tyres:
         tabs.append(rrb.Grid(*[ts(f"/{b}vehicle/tyres/{key}", label.capitalize())
