@@ -78,8 +78,8 @@ class AdaptationGains:
 
 
 def _record_layout(n: int) -> dict[str, tuple[int, ...]]:
-    """x, xm, xe (= xm − x), ye, K, KR, KN, φN, u, ΔK, ΔKR, the linear share ρ (1 where
-    not judged) and the weight w: the per-tick record."""
+    """x, xm, xe (= xm − x), ye, K, KR, KN, φN, u, ΔK, ΔKR, the linear share ρ (as last
+    judged; 1 before the first judgement) and the weight w: the per-tick record."""
     return {"x": (n,), "xm": (n,), "xe": (n,), "ye": (), "K": (n,), "KR": (), "KN": (),
             "phi": (), "u": (), "delta_K": (n,), "delta_KR": (), "linear_share": (),
             "linear_weight": ()}

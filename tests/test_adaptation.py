@@ -148,7 +148,7 @@ def test_the_linear_weight_reads_the_share_of_the_models_force():
                         transport_delay_ticks=3)
 
     same = drive(NOMINAL, AdaptationGains())
-    cornering = np.abs(same.records["linear_share"] - 1.0) > 1e-12  # judged ticks
+    cornering = np.abs(same.records["linear_share"] - 1.0) > 1e-12  # since first judged
     assert cornering.mean() > 0.3
     share = same.records["linear_share"][cornering]
     assert share.min() > 0.95 and share.max() < 1.05
