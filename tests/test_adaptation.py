@@ -179,8 +179,11 @@ def test_where_the_tyres_leave_the_model_emrac_does_no_worse_than_its_design(sce
     assert min(weighted.trace["ctrl_linear_weight"].to_pylist()) == 0.0  # it did act
 
 
-def test_the_linear_weight_covers_the_proportional_term():
-    """β·ye acts at once, so it must be weighted too: with β ten times the default the
-    slide on μ 0.3 still finishes (with β unweighted it spins at 898 m)."""
-    strong = sim.run("beyond-grip", {"adaptation.beta_ratio": 1.0})
-    assert strong.status == "finished", strong.status
+@pytest.mark.parametrize("strong", [{"adaptation.beta_ratio": 1.0},
+                                    {"adaptation.switching_rate": 1.0}])
+def test_the_linear_weight_covers_the_proportional_term_and_the_switching_action(strong):
+    """β·ye acts at once and KN grows with |ye|, so both are weighted too: with β ten
+    times its default, or αN fifty times, the slide on μ 0.3 still finishes (with either
+    term unweighted it spins at 898 m)."""
+    result = sim.run("beyond-grip", strong)
+    assert result.status == "finished", result.status
