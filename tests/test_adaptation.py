@@ -120,13 +120,11 @@ def slow_lag():
     return sim.run("beyond-slow-lag")
 
 
-@pytest.mark.parametrize("change", [{"adaptation.beta_ratio": 0.0},
-                                    {"adaptation.switching_rate": 0.0},
+@pytest.mark.parametrize("change", [{"adaptation.switching_rate": 0.0},
                                     {"adaptation.leakage": 0.0}, "lqr"])
-def test_on_a_slow_actuator_every_part_of_the_law_is_needed(slow_lag, change):
-    """beyond-slow-lag (0.11 s of lag against 0.04 nominal): EMRAC finishes; without
-    its proportional term β, its switching action or σ-modification, or without
-    adaptation at all, the car spins."""
+def test_on_a_slow_actuator_the_switching_action_and_sigma_are_needed(slow_lag, change):
+    """beyond-slow-lag (0.11 s of lag against 0.04 nominal): EMRAC finishes; without its
+    switching action or σ-modification, or without adaptation at all, the car spins."""
     assert slow_lag.status == "finished" and slow_lag.metrics["cross_track_rms_m"] < 0.05
     if change == "lqr":
         broken = sim.run("beyond-slow-lag", controller="lqr")

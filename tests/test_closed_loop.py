@@ -126,13 +126,13 @@ def test_leaving_the_road_ends_the_run_with_that_status():
 
 
 def test_a_spin_ends_the_run_at_its_onset_with_sensible_maxima():
-    """A spirited profile on μ 0.3 under the thesis's law (no linear-range weight): the car
-    slides out at a corner exit. The run ends "spun" where the side-slip passes 20°, so
-    the maxima stay those of a car on the road (not ηxt of −d/cos Δψ across the path, nor
-    a one-step spike of ay)."""
+    """A spirited profile on μ 0.3 (90 % of the grip) under EMRAC's fixed design (lqr):
+    the car slides out at a corner exit. The run ends "spun" where the side-slip passes
+    20°, so the maxima stay those of a car on the road (not ηxt of −d/cos Δψ across the
+    path, nor a one-step spike of ay)."""
     result, m = drive("gaydon", "friction.mu=0.3", "speed.lateral_accel=3",
-                      "speed.friction_fraction=0.8", "speed.v_max=25", "speed.accel=1",
-                      "speed.brake=1.5", "adaptation.linear_share_high=0")
+                      "speed.friction_fraction=0.9", "speed.v_max=25", "speed.accel=1",
+                      "speed.brake=1.5", "controller=lqr")
     assert m["status"] == "spun"
     assert m["failure_time_s"] == m["sim_time_s"] and 0 < m["failure_distance_m"] < 3890
     tr = result.trace

@@ -168,6 +168,17 @@ def test_state_comes_from_qpos_and_qvel():
     assert all(w > 0 for w in st.wheel_speeds)
 
 
+def test_the_measured_cornering_stiffness_does_not_depend_on_the_timestep():
+    """The tyre reads each step's new velocity in its contact frame turned with the wheel:
+    read in the step's starting frame, a yawing wheel saw its slip angle off by r·dt, and
+    the car's axle Cα at 10 m/s measured 142.7 / 121.3 kN/rad at 2 ms against 145.0 /
+    123.5 at 1 ms."""
+    coarse = identify("mf", speeds=(10.0,), mus=(0.3,), timestep=0.002)
+    fine = identify("mf", speeds=(10.0,), mus=(0.3,), timestep=0.001)
+    for key in ("cornering_stiffness_front_n_per_rad", "cornering_stiffness_rear_n_per_rad"):
+        assert coarse[key][0] == pytest.approx(fine[key][0], rel=0.002), key
+
+
 def test_the_compiled_state_reader_agrees_with_mujocos_own_kinematics():
     """The state read in C (``sim/_state.c``) against MuJoCo's own rotation matrix and a
     numpy projection, while the car rolls, pitches and yaws through a steady circle."""

@@ -496,13 +496,18 @@ static void tyre_compute(const mjModel* m, mjData* d, int instance, int capabili
 }
 
 // deflection update with the velocities MuJoCo has just integrated (qvel is new, the
-// kinematics are those of the step's start): semi-implicit in the relaxation term
+// kinematics are those of the step's start): semi-implicit in the relaxation term. The
+// new velocity is read in the contact frame turned on by the carrier's yaw over the step:
+// read in the step's starting frame, a wheel yawing at r would see a slip velocity off by
+// r·dt·vx, a slip angle off by r·dt (0.2 mrad at 0.1 rad/s and 2 ms, 3-4 % of a gentle
+// corner's), which made the car's measured axle Cα depend on the timestep.
 static void tyre_advance(const mjModel* m, mjData* d, int instance) {
   Tyres* t = (Tyres*)d->plugin_data[instance];
   mjtNum* all = d->plugin_state + m->plugin_stateadr[instance];
   const double dt = m->opt.timestep;
   mj_markStack(d);
   mjtNum* jac = mj_stackAllocNum(d, 3 * m->nv);
+  mjtNum* jacr = mj_stackAllocNum(d, 3 * m->nv);
   for (int i = 0; i < t->nwheel; i++) {
     mjtNum* s = all + NSTATE * i;
     if (s[S_CONTACT] == 0 || s[S_FZ] <= MIN_LOAD) {
@@ -510,9 +515,18 @@ static void tyre_advance(const mjModel* m, mjData* d, int instance) {
       continue;
     }
     const Wheel* w = t->wheel + i;
-    double v[3];
-    carrier_velocity(m, d, w->carrier, s + S_POINT, d->qvel, jac, v);
-    double vx = dot3(v, s + S_AXIS_X), vsy = dot3(v, s + S_AXIS_Y);
+    double v[3], omega[3], normal[3], ex[3], ey[3];
+    mj_jac(m, d, jac, jacr, s + S_POINT, w->carrier);
+    mju_mulMatVec(v, jac, d->qvel, 3, m->nv);
+    mju_mulMatVec(omega, jacr, d->qvel, 3, m->nv);
+    // the frame turned in the road plane by the carrier's rate about the road normal
+    mju_cross(normal, s + S_AXIS_X, s + S_AXIS_Y);
+    double turn = dt * dot3(omega, normal);
+    for (int k = 0; k < 3; k++) {
+      ex[k] = s[S_AXIS_X + k] + turn * s[S_AXIS_Y + k];
+      ey[k] = s[S_AXIS_Y + k] - turn * s[S_AXIS_X + k];
+    }
+    double vx = dot3(v, ex), vsy = dot3(v, ey);
     double vsx = vx - d->qvel[w->spin_dof] * s[S_ROLLING_RADIUS];
     double sig_k = s[S_SIGMA_KAPPA], sig_a = s[S_SIGMA_ALPHA];
     double ux = (s[S_DEFLECTION_X] - dt * vsx) / (1 + dt * fabs(vx) / sig_k);
