@@ -164,9 +164,9 @@ def test_the_linear_weight_reads_the_share_of_the_models_force():
 
 @pytest.mark.parametrize("scenario", ["beyond-grip", "beyond-stiffness"])
 def test_where_the_tyres_leave_the_model_emrac_does_no_worse_than_its_design(scenario):
-    """The slide on μ 0.3 and a model twice as stiff as the car: the thesis's law spins in
-    both while its own design (lqr) finishes; weighted by the linear share, EMRAC finishes
-    within 5 % of the design's ηxt RMS."""
+    """The slide on μ 0.3 and a model twice as stiff as the car: the thesis's law leaves
+    the road or spins in both while its own design (lqr) finishes; weighted by the linear
+    share, EMRAC finishes within 5 % of the design's ηxt RMS."""
     weighted = sim.run(scenario)
     lqr = sim.run(scenario, controller="lqr")
     thesis = sim.run(scenario, {"adaptation.linear_share_high": 0.0})
@@ -182,6 +182,6 @@ def test_where_the_tyres_leave_the_model_emrac_does_no_worse_than_its_design(sce
 def test_the_linear_weight_covers_the_proportional_term_and_the_switching_action(strong):
     """β·ye acts at once and KN grows with |ye|, so both are weighted too: with β ten
     times its default, or αN fifty times, the slide on μ 0.3 still finishes (with either
-    term unweighted it spins at 898 m)."""
+    term unweighted it does not)."""
     result = sim.run("beyond-grip", strong)
     assert result.status == "finished", result.status
