@@ -64,6 +64,9 @@ SCENARIO_CASES = [
     ("controller_model", "actuator_time_constant", "0.0",
      ["controller_model.actuator_time_constant", "> 0 s"]),
     ("tyres", "params_file", "3", ["tyres.params_file", "a string"]),
+    ("adaptation", "linear_share_low", "0.95",
+     ["adaptation.linear_share_low", "must be below linear_share_high 0.9"]),
+    ("adaptation", "linear_share_window", "0.0", ["adaptation.linear_share_window", "(0, 100] s"]),
 ]
 
 
