@@ -28,9 +28,10 @@ def _mujoco_dir() -> Path:
 PLUGIN = "sim.tyre.libmf_tyre"
 
 
-class BuildPlugin(build_ext):
-    """The plugin is a plain shared library (no Python module): MuJoCo loads it with
-    ``mj_loadPluginLibrary``."""
+class BuildExtensions(build_ext):
+    """The plugin is a plain shared library (no Python module), linked against the mujoco
+    wheel's library: MuJoCo loads it with ``mj_loadPluginLibrary``. The other two are
+    ordinary Python extensions."""
 
     def get_ext_filename(self, fullname: str) -> str:
         # Asked both with the full name and with its last part (distutils' build path).
@@ -42,25 +43,21 @@ class BuildPlugin(build_ext):
         compiler = self.compiler.compiler_so[0]  # what setuptools will run (CC, or cc)
         if shutil.which(compiler) is None:
             sys.exit(NEEDS.format(repr(compiler)))
-        if ext.name != PLUGIN:
-            try:
-                return super().build_extension(ext)
-            except Exception as exc:
-                sys.exit(f"emrac-testbed: building {ext.name} failed: {exc}")
-        mujoco_dir = _mujoco_dir()
-        libraries = sorted(mujoco_dir.glob("libmujoco.so.*"))
-        if not libraries or not (mujoco_dir / "include" / "mujoco" / "mjplugin.h").is_file():
-            sys.exit(f"emrac-testbed: no MuJoCo headers and library in {mujoco_dir}")
-        ext.include_dirs.append(str(mujoco_dir / "include"))
-        ext.extra_objects.append(str(libraries[-1]))
+        if ext.name == PLUGIN:
+            mujoco_dir = _mujoco_dir()
+            libraries = sorted(mujoco_dir.glob("libmujoco.so.*"))
+            if not libraries or not (mujoco_dir / "include" / "mujoco" / "mjplugin.h").is_file():
+                sys.exit(f"emrac-testbed: no MuJoCo headers and library in {mujoco_dir}")
+            ext.include_dirs.append(str(mujoco_dir / "include"))
+            ext.extra_objects.append(str(libraries[-1]))
         try:
             super().build_extension(ext)
         except Exception as exc:  # a compiler that fails to run, or a compile error
-            sys.exit(f"emrac-testbed: building the tyre plugin failed: {exc}")
+            sys.exit(f"emrac-testbed: building {ext.name} failed: {exc}")
 
 
-# No floating-point contraction: the projector's results must equal the Python expressions
-# they replaced, bit for bit.
+# No floating-point contraction: the projector's walks and the state reader must equal the
+# Python expressions they replaced, bit for bit.
 FLAGS = ["-O2", "-std=c99", "-Wall", "-ffp-contract=off"]
 
 setup(
@@ -70,5 +67,5 @@ setup(
                            extra_compile_args=FLAGS, libraries=["m"]),
                  Extension("sim._state", sources=["sim/_state.c"], extra_compile_args=FLAGS,
                            libraries=["m"])],
-    cmdclass={"build_ext": BuildPlugin},
+    cmdclass={"build_ext": BuildExtensions},
 )
