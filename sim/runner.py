@@ -248,10 +248,10 @@ def tick_loop(exp: Experiment, meas: Measurement, record: Controller | None = No
     # Bound methods and locals: the loop runs 100 times a simulated second, and attribute
     # lookups are a measurable share of its own cost.
     # The compiled walks from the hint, each falling back (on None: nothing near the
-    # hint) to the projector's global search.
-    read_state, project, offset_along = plant.read_state, projector.project, \
-        projector.lateral_offset_along
-    project_near, offset_near = projector.project_near, projector.offset_near
+    # hint) to the projector's search from further away.
+    read_state = plant.read_state
+    project_near, project_far = projector.project_near, projector.project_far
+    offset_near, offset_far = projector.offset_near, projector.offset_far
     lookahead, reference_curvature = planner.distance_ahead_of_cg, planner.curvature
     speed_step, advance = speed_ctrl.step, plant.advance
     isfinite, cos, sin = math.isfinite, math.cos, math.sin
@@ -267,7 +267,7 @@ def tick_loop(exp: Experiment, meas: Measurement, record: Controller | None = No
             if timing:
                 t0 = clock()
             s, offset, dpsi, hint = project_near(px, py, yaw, hint) or \
-                project(px, py, yaw, hint)
+                project_far(px, py, yaw)
             if raised:
                 offset = offset * bank_cos(s) + (pz - road_z(s)) * bank_sin(s)
             if closed and s < s_prev - 0.5 * length:
@@ -283,17 +283,17 @@ def tick_loop(exp: Experiment, meas: Measurement, record: Controller | None = No
                 cross_track = -offset / cos(dpsi)
             else:
                 cross_track, _ = offset_near(px, py, yaw, hint) or \
-                    offset_along(px, py, yaw, hint)
+                    offset_far(px, py, yaw, hint)
             xi = lookahead(vx)
             ax, ay = px + xi * cos_yaw, py + xi * sin_yaw
             eta_la, hint_la = offset_near(ax, ay, yaw, hint_la) or \
-                offset_along(ax, ay, yaw, hint_la)
+                offset_far(ax, ay, yaw, hint_la)
             if raised:  # the look-ahead offset across the banked surface there too
                 eta_la *= secant[hint_la]
             if needs_front:
                 fx, fy = px + lf * cos_yaw, py + lf * sin_yaw
                 meas.front_axle_offset, _ = offset_near(fx, fy, yaw, hint) or \
-                    offset_along(fx, fy, yaw, hint)
+                    offset_far(fx, fy, yaw, hint)
             if timing:
                 t1 = clock()
                 t_proj += t1 - t0

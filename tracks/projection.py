@@ -54,7 +54,7 @@ class TrackProjector:
         walker = Walker(x, y, heading, kappa, centreline.s.tolist(), centreline.closed,
                         centreline.length)
         # The compiled walks from a hint, for callers that handle their None (no foot or
-        # crossing near the hint) themselves: the closed loop calls them directly.
+        # crossing near the hint) with ``project_far`` / ``offset_far``: the closed loop.
         # project_near(x, y, heading, hint) -> (s, offset, heading_error, index) | None;
         # offset_near(x, y, heading, hint) -> (offset, index) | None.
         self.project_near = walker.project
@@ -86,13 +86,17 @@ class TrackProjector:
         """Project the point (x, y) with ``heading`` onto the path, walking from ``hint``
         (without one, from the nearest sample whose heading is within 90°)."""
         i = self.nearest_index(x, y, heading) if hint is None else hint
-        p = self.project_near(x, y, heading, i)
-        if p is None:  # far from the hint (a jump or a spin): start again globally
-            p = self.project_near(x, y, heading, self.nearest_index(x, y))
-            if p is None:  # pragma: no cover - a global start is at most a step away
-                raise RuntimeError("projection walk did not converge")
+        p = self.project_near(x, y, heading, i) or self.project_far(x, y, heading)
         # Built in C: the NamedTuple's own __new__ is Python code (0.1 µs against 0.23).
         return tuple.__new__(Projection, p)
+
+    def project_far(self, x: float, y: float, heading: float) -> tuple:
+        """The projection when the walk from the hint found no foot (a jump or a spin):
+        a walk from the nearest sample of all, as ``project_near``'s tuple."""
+        p = self.project_near(x, y, heading, self.nearest_index(x, y))
+        if p is None:  # pragma: no cover - a global start is at most a step away
+            raise RuntimeError("projection walk did not converge")
+        return p
 
     def lateral_offset_along(self, x: float, y: float, heading: float, hint: int
                              ) -> tuple[float, int]:
@@ -103,10 +107,10 @@ class TrackProjector:
         8855), and the chord index of the intersection is returned as the next hint. Past
         the end of an open track the last chord is extended.
         """
-        near = self.offset_near(x, y, heading, hint)
-        if near is None:
-            # The lateral line never meets the path near the hint (the car is spinning or
-            # far off): fall back to the distance along the path's normal.
-            p = self.project(x, y, heading, hint)
-            return -p.lateral_offset, p.index
-        return near
+        return self.offset_near(x, y, heading, hint) or self.offset_far(x, y, heading, hint)
+
+    def offset_far(self, x: float, y: float, heading: float, hint: int) -> tuple[float, int]:
+        """The offset when the lateral line never meets the path near the hint (the car is
+        spinning or far off): the distance along the path's normal instead."""
+        p = self.project(x, y, heading, hint)
+        return -p.lateral_offset, p.index
