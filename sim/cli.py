@@ -277,9 +277,12 @@ def _cmd_identify(args) -> int:
           "10 % of its low-ay value)")
     for item in r["friction_limit"]:
         held = item["lateral_accel_fall_off_mps2"]
+        used = item["lateral_grip_used"]
         print(f"  μ {item['mu']:.1f}: peak lateral accel {item['lateral_accel_max_mps2']:.2f} "
-              f"m/s² (μ·g = {item['mu'] * GRAVITY:.2f}), held past the peak " +
-              ("none: it spins" if held is None else f"{held:.2f} m/s²"))
+              f"m/s² (μ·g = {item['mu'] * GRAVITY:.2f})" +
+              ("" if used is None else f", the axles using {100 * used['front']:.0f} / "
+               f"{100 * used['rear']:.0f} % of their tyres' grip there") +
+              ", held past the peak " + ("none: it spins" if held is None else f"{held:.2f} m/s²"))
     loads = r["wheel_loads_n"]
     print("  static wheel loads " + ", ".join(f"{k} {v:.0f}" for k, v in loads.items()) +
           f" N (sum {sum(loads.values()):.0f} N)")

@@ -48,10 +48,11 @@ class SteadyState:
 
 
 def drive(plant: Plant, speed: float, steering, duration: float, mu: float = 1.0,
-          period: float = CONTROL_PERIOD, until=None) -> list:
+          period: float = CONTROL_PERIOD, until=None, after=None) -> list:
     """Drive at ``speed`` with ``steering`` (a float, or a function of the time and the
     state) for ``duration`` s, holding commands over ``period``; returns the state after
-    each period. ``until(state)`` ends the drive early when it turns true."""
+    each period. ``until(state)`` ends the drive early when it turns true; ``after()`` is
+    called after each period's physics (to sample the tyres alongside the states)."""
     nstep = int(round(period / plant.timestep))
     ctrl = plant.speed_controller()
     plant.place(0.0, 0.0, 0.0, speed)
@@ -65,6 +66,8 @@ def drive(plant: Plant, speed: float, steering, duration: float, mu: float = 1.0
         delta = steering(k * period, st) if callable(steering) else steering
         plant.advance(delta, torque, wheel_mu, nstep)
         states.append(plant.state())
+        if after is not None:
+            after()
     return states
 
 
@@ -131,6 +134,24 @@ def single_track_fit(plant: Plant, points: list[SteadyState]) -> tuple[float, fl
     return cf, cr, math.degrees(gradient) * GRAVITY
 
 
+def constant_steer(plant: Plant, speeds) -> tuple[list, list, list, float]:
+    """ISO 4138 constant steering angle at each of ``speeds``, at half and at the top of
+    the linear range: the single-track fit's front and rear axle Cα (N/rad) and understeer
+    gradient (deg/g) per speed, and the deepest tyre deflection or penetration (m)."""
+    g = plant.car.geometry
+    cfs, crs, grads = [], [], []
+    penetration = 0.0
+    for v in speeds:
+        points = [steady_circle(plant, v, g.wheelbase * a / v**2)
+                  for a in (0.5 * LINEAR_ACCEL_MAX, LINEAR_ACCEL_MAX)]
+        penetration = max(penetration, _max_penetration(plant))
+        cf, cr, k = single_track_fit(plant, points)
+        cfs.append(cf)
+        crs.append(cr)
+        grads.append(k)
+    return cfs, crs, grads, penetration
+
+
 def predicted_understeer(plant: Plant, loads) -> float | None:
     """The linear single-track understeer gradient (deg/g) from the tyre file's Cα at the
     wheel loads ``loads`` (fl, fr, rl, rr; N): K = m/L·(lr/Cf − lf/Cr)."""
@@ -148,23 +169,38 @@ def axle_stiffness(plant: Plant, loads) -> tuple[float, float]:
 
 
 def friction_limit(plant: Plant, mu: float, speed: float = 15.0, ramp: float = 0.02
-                   ) -> tuple[float, float]:
+                   ) -> tuple[float, float, dict | None]:
     """Peak lateral acceleration (m/s², body frame, 0.5 s moving average) while the
     steering ramps up slowly (``ramp`` rad/s) at constant speed on a road of friction
-    ``mu``, and the steering angle at that peak. The ramp ends once the car lets go
-    (side-slip beyond 10° or roll beyond 8°)."""
+    ``mu``, the steering angle at that peak, and the share of its tyres' lateral grip each
+    axle uses there (Σ|Fy| over Σ the tyres' peak lateral force at their loads of the
+    moment, averaged over the same window; None for contact tyres). The ramp ends once the
+    car lets go (side-slip beyond 10° or roll beyond 8°)."""
     slip, roll = math.tan(math.radians(10)), math.radians(8)
+    tyres = plant.tyres
+    shares = []  # (front, rear) after each period
+
+    def sample() -> None:
+        capacity = tyres.lateral_capacity(tyres.wheel_loads(), mu)
+        if capacity is not None:
+            fy = np.abs(tyres.field("fy"))
+            shares.append((fy[:2].sum() / max(capacity[:2].sum(), 1e-9),
+                           fy[2:].sum() / max(capacity[2:].sum(), 1e-9)))
 
     def let_go(st) -> bool:
         return abs(st.vy) > slip * max(st.vx, 1.0) or abs(st.roll) > roll
 
     states = drive(plant, speed, lambda t, _: ramp * t, 12.0 * mu / 0.6 + 4.0, mu=mu,
-                   until=let_go)
+                   until=let_go, after=sample)
     ay = np.array([abs(s.lateral_accel) for s in states])
     window = int(0.5 / CONTROL_PERIOD)
     smooth = np.convolve(ay, np.ones(window) / window, mode="valid")
     peak = int(np.argmax(smooth))
-    return float(smooth[peak]), float(states[peak + window // 2].steering)
+    used = None
+    if shares:
+        front, rear = np.mean(shares[peak:peak + window], axis=0)
+        used = {"front": float(front), "rear": float(rear)}
+    return float(smooth[peak]), float(states[peak + window // 2].steering), used
 
 
 def fall_off(plant: Plant, mu: float, steering: float, speed: float = 15.0) -> float | None:
@@ -338,17 +374,7 @@ def identify(tyre_mode: str = "mf", speeds=(10.0, 15.0, 20.0), mus=(0.3, 0.6, 1.
     warnings = 0
     loads = wheel_loads_at_rest(plant)  # measured: the predictions below use these
 
-    # Constant steer at fixed speeds: the single-track fit in the linear range.
-    cfs, crs, grads = [], [], []
-    penetration = 0.0
-    for v in speeds:
-        points = [steady_circle(plant, v, g.wheelbase * a / v**2)
-                  for a in (0.5 * LINEAR_ACCEL_MAX, LINEAR_ACCEL_MAX)]
-        penetration = max(penetration, _max_penetration(plant))
-        cf, cr, k = single_track_fit(plant, points)
-        cfs.append(cf)
-        crs.append(cr)
-        grads.append(k)
+    cfs, crs, grads, penetration = constant_steer(plant, speeds)
 
     # Constant radius towards the limit.
     circle = constant_radius(plant)
@@ -371,8 +397,8 @@ def identify(tyre_mode: str = "mf", speeds=(10.0, 15.0, 20.0), mus=(0.3, 0.6, 1.
     # The limits: peak and held lateral acceleration per μ.
     limits = []
     for mu in mus:
-        peak, steer_at_peak = friction_limit(plant, mu)
-        limits.append({"mu": mu, "lateral_accel_max_mps2": peak,
+        peak, steer_at_peak, used = friction_limit(plant, mu)
+        limits.append({"mu": mu, "lateral_accel_max_mps2": peak, "lateral_grip_used": used,
                        "lateral_accel_fall_off_mps2": fall_off(plant, mu, 2 * steer_at_peak)})
     warnings += _warnings(plant)
 

@@ -222,6 +222,16 @@ class TyreModel:
             loads = self.static_loads
         return np.array([self.params.cornering_stiffness(float(f)) for f in loads])
 
+    def lateral_capacity(self, loads, mu: float) -> np.ndarray | None:
+        """Each wheel's peak pure lateral force (N) as the plugin has it at the wheel loads
+        ``loads`` on a road of friction ``mu``: the Magic Formula's μ·Dy(Fz), the linear
+        tyre's cap μ·Fz, or None for contact tyres."""
+        if self.params is None:
+            return None
+        if self.settings.mode == "linear":
+            return mu * np.asarray(loads, dtype=float)
+        return np.array([mu * self.params.peak_friction(float(f)) * f for f in loads])
+
     def recorded_view(self) -> np.ndarray | None:
         """A live (wheels × ``RECORDED_FIELDS``) view of the plugin's state, or None for
         contact tyres: ``.tobytes()`` packs a tick's tyre row."""

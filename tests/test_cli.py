@@ -59,7 +59,8 @@ def test_identify_json(capsys):
     assert r["tyre_model"] == r["tyre"] == "mf"
     assert r["speeds_mps"] == [10.0, 15.0, 20.0]
     assert [set(f) for f in r["friction_limit"]] == [
-        {"mu", "lateral_accel_max_mps2", "lateral_accel_fall_off_mps2"}] * 3
+        {"mu", "lateral_accel_max_mps2", "lateral_accel_fall_off_mps2",
+         "lateral_grip_used"}] * 3
     assert len(r["cornering_stiffness_front_n_per_rad"]) == 3
     assert set(r["wheel_loads_n"]) == {"fl", "fr", "rl", "rr"}
     assert set(r["braking_stop"]) == {"stopped", "reverse_spin", "min_wheel_load_n",

@@ -4,16 +4,24 @@ the way a real car's do, and it parks, brakes, and replays like a real plant sho
 from __future__ import annotations
 
 import math
+import re
 
 import mujoco
 import mujoco.batch
 import numpy as np
 import pytest
 
-from sim.identify import identify, steering_step
+from sim.identify import (
+    constant_steer,
+    friction_limit,
+    identify,
+    predicted_understeer,
+    steering_step,
+    wheel_loads_at_rest,
+)
 from sim.plant import Plant, PlantSettings
 from sim.scene import SceneSettings, SteeringSettings, build_scene, load_car_spec
-from sim.tyres import TyreSettings
+from sim.tyres import DEFAULT_TIR, TyreSettings
 from tracks import GRAVITY, InputError
 
 
@@ -78,6 +86,67 @@ def test_grip_limit_and_fall_off(mf):
         assert held is None or held < item["lateral_accel_max_mps2"]
     assert shares[0] == pytest.approx(1.0, abs=0.08)  # μ 0.3
     assert shares == sorted(shares, reverse=True)
+
+
+def _plant_with(tmp_path, mode: str, **keys) -> Plant:
+    """A plant (ideal steering) whose tyres are the shipped file with ``keys`` replaced."""
+    text = DEFAULT_TIR.read_text()
+    for key, value in keys.items():
+        text, count = re.subn(rf"^{key}\s*=.*$", f"{key} = {value}", text, flags=re.M)
+        assert count == 1, key
+    path = tmp_path / "changed.tir"
+    path.write_text(text)
+    return Plant(None, PlantSettings(scene=SceneSettings(
+        steering=SteeringSettings("none"), tyres=TyreSettings(mode, path))))
+
+
+def test_the_understeer_above_the_single_track_prediction_is_the_rolling_resistance(
+        tmp_path, mf, linear):
+    """The single-track model has no rolling resistance. The car's grows with each wheel's
+    load, so in a turn the outer wheels drag more than the inner ones: a yaw moment against
+    the turn (≈ QSY1·m·ay·h) that the front axle balances with more force and the rear with
+    less, and the steered front wheels' drag points out of the turn. On this nearly neutral
+    car (0.35 deg/g predicted) that is +10–13 %. Without it (QSY1 = 0) the linear tyre's
+    car meets its prediction within 3 %, and the Magic Formula car, whose Cα also falls
+    with the loads drive and drag take off the front axle, within 15 %."""
+    for mode, shipped in (("linear", linear), ("mf", mf)):
+        plant = _plant_with(tmp_path, mode, QSY1=0)
+        predicted = predicted_understeer(plant, wheel_loads_at_rest(plant))
+        assert predicted == pytest.approx(shipped["predicted_understeer_gradient_deg_per_g"],
+                                          rel=1e-3)  # rolling resistance is not in it
+        _, _, grads, _ = constant_steer(plant, shipped["speeds_mps"])
+        for k, k_shipped in zip(grads, shipped["understeer_gradient_deg_per_g"], strict=True):
+            assert k == pytest.approx(predicted, rel=0.03 if mode == "linear" else 0.15)
+            assert k_shipped > k + 0.02  # what the rolling resistance adds
+
+
+def test_at_the_peak_the_front_tyres_give_all_their_grip(mf, linear):
+    """The car is front-limited at every μ, and at its peak the front axle uses ≥ 98 % of
+    the lateral grip its two tyres have at the loads they carry there: the car reaches
+    its tyres' limit. What it falls short of μ·g × the tyre's peak friction (at the static
+    loads) is load transfer (the loaded outer tyre has less friction per newton) and the
+    front forces turning with the steering."""
+    for r in (mf, linear):
+        for item in r["friction_limit"]:
+            used = item["lateral_grip_used"]
+            assert used["front"] >= 0.98 and used["rear"] < used["front"], item
+
+
+def test_friction_falling_with_load_costs_the_peak_most_on_high_grip(tmp_path, mf):
+    """With the friction independent of the load (PDY2 = 0) the peak is within 8 % of
+    μ·g × the tyre's peak friction on μ 0.3 and 0.6, and it gains most on μ 1, where the
+    load transfer is largest."""
+    plant = _plant_with(tmp_path, "mf", PDY2=0)
+    gains = []
+    for item in mf["friction_limit"]:
+        mu = item["mu"]
+        peak, _, _ = friction_limit(plant, mu)
+        ideal = mu * GRAVITY * plant.tyres.params.peak_friction(4000.0)  # now load-free
+        assert peak <= 1.02 * ideal
+        if mu < 1:
+            assert peak == pytest.approx(ideal, rel=0.08)
+        gains.append(peak / item["lateral_accel_max_mps2"])
+    assert gains == sorted(gains) and gains[-1] > 1.05
 
 
 def test_wheel_loads_and_load_transfer(mf):
@@ -262,7 +331,7 @@ def test_friction_map_lowers_the_ceiling():
     from sim.identify import friction_limit
 
     plant = Plant(None, PlantSettings(scene=SceneSettings(steering=SteeringSettings("none"))))
-    peak, _ = friction_limit(plant, 0.3)
+    peak, _, _ = friction_limit(plant, 0.3)
     assert peak < 0.35 * 9.81
 
 
