@@ -224,8 +224,8 @@ class TyreModel:
 
     def lateral_capacity(self, loads, mu: float) -> np.ndarray | None:
         """Each wheel's peak pure lateral force (N) as the plugin has it at the wheel loads
-        ``loads`` on a road of friction ``mu``: the Magic Formula's μ·Dy(Fz), the linear
-        tyre's cap μ·Fz, or None for contact tyres."""
+        ``loads`` on a road of friction ``mu``: the Magic Formula's μ·Dy(Fz) at zero camber,
+        the linear tyre's cap μ·Fz, or None for contact tyres."""
         if self.params is None:
             return None
         if self.settings.mode == "linear":
