@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from tyre_files import write_tir
 
 from sim.rig import rig_forces, tyre_curves
 from sim.tyres import DEFAULT_TIR, TyreParameters
@@ -70,11 +71,6 @@ HANDBOOK_SHIFTS = {"PHX1": 0.0012297, "PHX2": 0.0004318, "PVX1": -8.8098e-06,
                    "PHY2": 8.9094e-05, "PVY1": 0.037318, "PVY2": -0.010049, "PEY3": -9.9935,
                    "RBY3": -0.027856, "RHY1": 5.7448e-06, "RVY1": -0.027825,
                    "RVY2": 0.053604}
-
-
-def write_tir(path: Path, values: dict) -> Path:
-    path.write_text("[MODEL]\n" + "".join(f"{k} = {v!r}\n" for k, v in values.items()))
-    return path
 
 
 @pytest.fixture(scope="module")

@@ -4,12 +4,12 @@ the way a real car's do, and it parks, brakes, and replays like a real plant sho
 from __future__ import annotations
 
 import math
-import re
 
 import mujoco
 import mujoco.batch
 import numpy as np
 import pytest
+from tyre_files import write_tir
 
 from sim.identify import (
     constant_steer,
@@ -21,7 +21,7 @@ from sim.identify import (
 )
 from sim.plant import Plant, PlantSettings
 from sim.scene import SceneSettings, SteeringSettings, build_scene, load_car_spec
-from sim.tyres import DEFAULT_TIR, TyreSettings
+from sim.tyres import TyreParameters, TyreSettings
 from tracks import GRAVITY, InputError
 
 
@@ -90,12 +90,9 @@ def test_grip_limit_and_fall_off(mf):
 
 def _plant_with(tmp_path, mode: str, **keys) -> Plant:
     """A plant (ideal steering) whose tyres are the shipped file with ``keys`` replaced."""
-    text = DEFAULT_TIR.read_text()
-    for key, value in keys.items():
-        text, count = re.subn(rf"^{key}\s*=.*$", f"{key} = {value}", text, flags=re.M)
-        assert count == 1, key
-    path = tmp_path / "changed.tir"
-    path.write_text(text)
+    values = TyreParameters.load().values
+    assert keys.keys() <= values.keys(), keys  # a key the plugin reads
+    path = write_tir(tmp_path / "changed.tir", {**values, **keys})
     return Plant(None, PlantSettings(scene=SceneSettings(
         steering=SteeringSettings("none"), tyres=TyreSettings(mode, path))))
 
@@ -106,7 +103,7 @@ def test_the_understeer_above_the_single_track_prediction_is_the_rolling_resista
     load, so in a turn the outer wheels drag more than the inner ones: a yaw moment against
     the turn (≈ QSY1·m·ay·h) that the front axle balances with more force and the rear with
     less, and the steered front wheels' drag points out of the turn. On this nearly neutral
-    car (0.35 deg/g predicted) that is +10–13 %. Without it (QSY1 = 0) the linear tyre's
+    car (0.35 deg/g predicted) that is +11–14 %. Without it (QSY1 = 0) the linear tyre's
     car meets its prediction within 3 %, and the Magic Formula car, whose Cα also falls
     with the loads drive and drag take off the front axle, within 15 %."""
     for mode, shipped in (("linear", linear), ("mf", mf)):
@@ -328,8 +325,6 @@ def test_a_batch_of_the_scene_equals_a_plain_step_loop():
 
 
 def test_friction_map_lowers_the_ceiling():
-    from sim.identify import friction_limit
-
     plant = Plant(None, PlantSettings(scene=SceneSettings(steering=SteeringSettings("none"))))
     peak, _, _ = friction_limit(plant, 0.3)
     assert peak < 0.35 * 9.81
