@@ -1,7 +1,7 @@
-"""Builds the compiled parts: the tyre, a MuJoCo engine plugin (``sim/tyre/mf_tyre.c``)
+"""Builds the compiled parts: the tyre, a MuJoCo engine plugin (``sim/physics/tyre/mf_tyre.c``)
 against the headers and library that the mujoco-core wheel ships, and two plain Python
 extensions for the closed loop's tick, the projector's walks (``tracks/_projection.c``)
-and the car's state reader (``sim/_state.c``). Everything else is in pyproject.toml.
+and the car's state reader (``sim/physics/_state.c``). Everything else is in pyproject.toml.
 """
 
 import os
@@ -25,7 +25,7 @@ def _mujoco_dir() -> Path:
     return Path(list(spec.submodule_search_locations)[0])
 
 
-PLUGIN = "sim.tyre.libmf_tyre"
+PLUGIN = "sim.physics.tyre.libmf_tyre"
 
 
 class BuildExtensions(build_ext):
@@ -61,11 +61,11 @@ class BuildExtensions(build_ext):
 FLAGS = ["-O2", "-std=c99", "-Wall", "-ffp-contract=off"]
 
 setup(
-    ext_modules=[Extension(PLUGIN, sources=["sim/tyre/mf_tyre.c"], extra_compile_args=FLAGS,
-                           libraries=["m"]),
+    ext_modules=[Extension(PLUGIN, sources=["sim/physics/tyre/mf_tyre.c"],
+                           extra_compile_args=FLAGS, libraries=["m"]),
                  Extension("tracks._projection", sources=["tracks/_projection.c"],
                            extra_compile_args=FLAGS, libraries=["m"]),
-                 Extension("sim._state", sources=["sim/_state.c"], extra_compile_args=FLAGS,
-                           libraries=["m"])],
+                 Extension("sim.physics._state", sources=["sim/physics/_state.c"],
+                           extra_compile_args=FLAGS, libraries=["m"])],
     cmdclass={"build_ext": BuildExtensions},
 )

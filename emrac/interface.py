@@ -24,7 +24,7 @@ and, optionally,
 A controller that raises, or returns something other than a finite number, ends the run
 with the status ``controller_error``. The simulator (``sim``) builds one from
 ``[controller_options]`` and a spec such as ``my_package.module:Class``; see
-``sim.controllers``.
+``sim.experiment.controllers``.
 
 A minimal controller, steering to the path's curvature plus a heading correction::
 

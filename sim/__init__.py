@@ -1,6 +1,6 @@
 """The simulator: a MuJoCo car driven around a track by a lateral controller.
 
-The Python API (``sim.api``) is here at the package root, imported on first use so that
+The Python API (``sim.frontends.api``) is here at the package root, imported on first use so that
 ``emrac-sim`` and ``python -m sim`` start quickly::
 
     import sim
@@ -14,9 +14,9 @@ import importlib
 from typing import Any
 
 _EXPORTS = {
-    "run": "sim.api", "Result": "sim.api", "scenarios": "sim.api",
-    "load_scenario": "sim.scenario", "Scenario": "sim.scenario",
-    "register_controller": "sim.controllers", "Measurement": "emrac.interface",
+    "run": "sim.frontends.api", "Result": "sim.frontends.api", "scenarios": "sim.frontends.api",
+    "load_scenario": "sim.experiment.scenario", "Scenario": "sim.experiment.scenario",
+    "register_controller": "sim.experiment.controllers", "Measurement": "emrac.interface",
     "InputError": "tracks.errors",
 }
 __all__ = sorted(_EXPORTS)

@@ -8,7 +8,7 @@ EXIT_INTERRUPTED = 130
 
 def main() -> int:
     try:
-        from .cli import main as cli_main
+        from .frontends.cli import main as cli_main
 
         return cli_main()
     except KeyboardInterrupt:  # before the command's own handling is in place

@@ -13,16 +13,16 @@ import pyarrow.parquet as pq
 import pytest
 
 import sim
-import sim.api
-from sim.cli import main
-from sim.trace import SCALARS
+import sim.frontends.api
+from sim.experiment.trace import SCALARS
+from sim.frontends.cli import main
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 SHORT = {"simulation.time_limit": 2.0}
 
 
 def test_the_api_docstrings_run_as_doctests():
-    result = doctest.testmod(sim.api, optionflags=doctest.ELLIPSIS)
+    result = doctest.testmod(sim.frontends.api, optionflags=doctest.ELLIPSIS)
     assert result.attempted >= 8 and result.failed == 0
 
 

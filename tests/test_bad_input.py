@@ -17,8 +17,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import tracks
-from sim.cli import main
-from sim.scenario import SCHEMA, load_scenario
+from sim.experiment.scenario import SCHEMA, load_scenario
+from sim.frontends.cli import main
 from tracks import InputError
 
 GOOD = (Path(__file__).parents[1] / "sim" / "scenarios" / "gaydon.toml").read_text()

@@ -12,8 +12,8 @@ import pytest
 
 from emrac import Emrac, Measurement, VehicleParams
 from emrac.baselines import Lqr, PurePursuit, Stanley
-from sim.runner import Experiment, run
-from sim.scenario import load_scenario
+from sim.experiment.closed_loop import Experiment, run
+from sim.experiment.scenario import load_scenario
 
 P = VehicleParams()
 

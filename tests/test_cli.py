@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from sim.cli import main
+from sim.frontends.cli import main
 
 
 def _json(capsys, argv):
@@ -96,8 +96,8 @@ def test_tyre_commands_refuse_bad_input(capsys, argv, fragment):
 
 
 def test_cli_knows_every_tyre_mode():
-    from sim.cli import TYRE_MODES as CLI_MODES
-    from sim.tyres import TYRE_MODES
+    from sim.frontends.cli import TYRE_MODES as CLI_MODES
+    from sim.physics.tyres import TYRE_MODES
 
     assert CLI_MODES == TYRE_MODES
 

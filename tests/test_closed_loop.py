@@ -10,10 +10,10 @@ from functools import cache
 import numpy as np
 import pytest
 
-from sim.commands import steer_max_difference
-from sim.metrics import compute_metrics
-from sim.runner import Experiment, run
-from sim.scenario import load_scenario
+from sim.experiment.closed_loop import Experiment, run
+from sim.experiment.metrics import compute_metrics
+from sim.experiment.scenario import load_scenario
+from sim.frontends.commands import steer_max_difference
 
 
 @cache
@@ -171,7 +171,7 @@ def test_emrac_sim_run_with_no_arguments(tmp_path):
 def test_lateral_acceleration_maximum_ignores_a_one_step_spike():
     import dataclasses
 
-    from sim.trace import SCALARS
+    from sim.experiment.trace import SCALARS
 
     result, m = drive("gaydon", "simulation.time_limit=40")
     trace = dataclasses.replace(result.trace, scalars=result.trace.scalars.copy())

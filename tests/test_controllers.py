@@ -11,7 +11,7 @@ import pytest
 from rerun.chunk import RrdReader
 
 import sim
-from sim.cli import main
+from sim.frontends.cli import main
 from tracks import InputError
 
 SHORT = ["--set", "simulation.time_limit=20"]

@@ -10,11 +10,11 @@ from pathlib import Path
 
 import pytest
 
-from sim.cli import main
-from sim.commands import write_recording
-from sim.metrics import compute_metrics
-from sim.runner import Experiment, run
-from sim.scenario import load_scenario
+from sim.experiment.closed_loop import Experiment, run
+from sim.experiment.metrics import compute_metrics
+from sim.experiment.saving import write_recording
+from sim.experiment.scenario import load_scenario
+from sim.frontends.cli import main
 
 
 def _verify(path: Path) -> None:
@@ -93,12 +93,12 @@ def test_an_early_end_exits_1_with_valid_outputs(tmp_path, capsys):
 def test_an_existing_output_is_replaced_only_when_complete(tmp_path, monkeypatch):
     metrics = tmp_path / "m.json"
     metrics.write_text('{"old": true}')
-    import sim.commands
+    import sim.frontends.commands
 
     def fail(*_a, **_k):
         raise RuntimeError("the run crashed")
 
-    monkeypatch.setattr(sim.commands, "run", fail)
+    monkeypatch.setattr(sim.frontends.commands, "run", fail)
     with pytest.raises(RuntimeError):
         main(["run", "--metrics", str(metrics), "--no-record", "--quiet"])
     assert json.loads(metrics.read_text()) == {"old": True}

@@ -8,8 +8,8 @@ import pytest
 gymnasium = pytest.importorskip("gymnasium")
 
 import sim  # noqa: E402
-from sim.bench import HeadingLaw  # noqa: E402
-from sim.gym import ENV_ID, OBSERVATION, TrackEnv  # noqa: E402
+from sim.frontends.gym import ENV_ID, OBSERVATION, TrackEnv  # noqa: E402
+from sim.studies.bench import HeadingLaw  # noqa: E402
 
 NAMES = [name for name, *_ in OBSERVATION]
 SHORT = {"simulation.time_limit": 20.0}

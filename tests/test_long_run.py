@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim.metrics import compute_metrics
-from sim.runner import Experiment, run
-from sim.scenario import load_scenario
+from sim.experiment.closed_loop import Experiment, run
+from sim.experiment.metrics import compute_metrics
+from sim.experiment.scenario import load_scenario
 
 
 @pytest.mark.slow

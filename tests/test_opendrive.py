@@ -12,7 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import tracks
-from sim.cli import main
+from sim.frontends.cli import main
 from tracks import InputError
 from tracks.opendrive import Cubic, Geometry, load_opendrive, parse
 

@@ -14,9 +14,9 @@ import rerun.blueprint as rrb
 from rerun.chunk import RrdReader
 
 import tracks
-from sim.commands import run_view, write_recording
-from sim.runner import Experiment, run
-from sim.scenario import load_scenario
+from sim.experiment.closed_loop import Experiment, run
+from sim.experiment.saving import run_view, write_recording
+from sim.experiment.scenario import load_scenario
 
 LAYOUT = [
     "/world/track/road", "/world/track/verge", "/world/track/markings",

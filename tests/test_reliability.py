@@ -14,8 +14,9 @@ from pathlib import Path
 
 import pytest
 
-import sim.commands
-from sim.cli import main
+import sim.experiment.saving
+import sim.frontends.commands
+from sim.frontends.cli import main
 
 SHORT = ["--set", "simulation.time_limit=5"]
 
@@ -30,14 +31,15 @@ def test_ctrl_c_before_the_run_starts_writes_nothing(tmp_path, capsys, monkeypat
         raise KeyboardInterrupt
 
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(sim.commands.Experiment, "build", interrupted)
+    monkeypatch.setattr(sim.frontends.commands.Experiment, "build", interrupted)
     assert main(["run", *SHORT]) == 130
     assert _one_line(capsys.readouterr().err) == \
         "emrac-sim: interrupted before the run started"
     assert list(tmp_path.iterdir()) == []
 
 
-@pytest.mark.parametrize("module", ["cli", "scenario"])  # the entry's import, the command's
+# the entry's import, the command's
+@pytest.mark.parametrize("module", ["frontends.cli", "sim.experiment.scenario"])
 def test_ctrl_c_during_the_imports_is_one_line(tmp_path, module):
     # Ctrl-C while the command line's modules import: the KeyboardInterrupt it raises
     # there, raised from an import hook (a real signal lands at an unknown bytecode).
@@ -62,7 +64,7 @@ def test_ctrl_c_while_writing_keeps_the_complete_metrics(tmp_path, capsys, monke
     def interrupted(*_args, **_kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(sim.commands, "write_recording", interrupted)
+    monkeypatch.setattr(sim.experiment.saving, "write_recording", interrupted)
     rrd, metrics = tmp_path / "run.rrd", tmp_path / "metrics.json"
     assert main(["run", *SHORT, "--rrd", str(rrd), "--metrics", str(metrics), "--quiet"]) \
         == 130
@@ -77,7 +79,7 @@ def test_a_failed_recording_write_keeps_the_metrics(tmp_path, capsys, monkeypatc
     def full(*_args, **_kwargs):
         raise OSError(code, os.strerror(code))
 
-    monkeypatch.setattr(sim.commands, "write_recording", full)
+    monkeypatch.setattr(sim.experiment.saving, "write_recording", full)
     rrd, metrics = tmp_path / "run.rrd", tmp_path / "metrics.json"
     assert main(["run", *SHORT, "--rrd", str(rrd), "--metrics", str(metrics), "--quiet"]) == 1
     line = _one_line(capsys.readouterr().err)
@@ -91,7 +93,7 @@ def test_a_failed_metrics_write_is_one_line(tmp_path, capsys, monkeypatch):
     def broken(*_args, **_kwargs):
         raise OSError(errno.EIO, os.strerror(errno.EIO))
 
-    monkeypatch.setattr(sim.commands, "write_json", broken)
+    monkeypatch.setattr(sim.experiment.saving, "write_json", broken)
     metrics = tmp_path / "metrics.json"
     assert main(["run", *SHORT, "--metrics", str(metrics), "--no-record", "--quiet"]) == 1
     assert _one_line(capsys.readouterr().err) == (
@@ -155,7 +157,7 @@ def test_an_interrupted_compare_reports_the_runs_that_ended():
 def test_an_interrupted_robustness_compares_only_finished_runs(capsys, monkeypatch,
                                                                tmp_path):
     monkeypatch.chdir(tmp_path)
-    real_run = sim.commands.run
+    real_run = sim.frontends.commands.run
     calls = []
 
     def second_interrupted(exp, **kwargs):
@@ -164,7 +166,7 @@ def test_an_interrupted_robustness_compares_only_finished_runs(capsys, monkeypat
         result.status = "interrupted" if len(calls) == 2 else "finished"
         return result
 
-    monkeypatch.setattr(sim.commands, "run", second_interrupted)
+    monkeypatch.setattr(sim.frontends.commands, "run", second_interrupted)
     assert main(["robustness"]) == 130
     out = capsys.readouterr().out
     assert calls == ["gaydon-no-actuator", "gaydon"]  # it stops at the interrupted case
@@ -177,10 +179,10 @@ def test_an_interrupted_robustness_compares_only_finished_runs(capsys, monkeypat
 
 
 def test_a_read_only_explicit_folder_is_refused_before_the_run(tmp_path, capsys, monkeypatch):
-    import sim.output
+    import sim.experiment.output
 
     # root may write anywhere, so the folder's refusal is injected where it is asked
-    monkeypatch.setattr(sim.output.os, "access", lambda *_args: False)
+    monkeypatch.setattr(sim.experiment.output.os, "access", lambda *_args: False)
     assert main(["run", *SHORT, "--rrd", str(tmp_path / "run.rrd")]) == 2
     assert _one_line(capsys.readouterr().err) == \
         f"emrac-sim: error: --rrd: the folder {tmp_path} is not writable"

@@ -7,8 +7,8 @@ import struct
 import numpy as np
 import pytest
 
-from sim.cli import main
-from sim.reproduction import (
+from sim.frontends.cli import main
+from sim.studies.reproduction import (
     CORNER_CURVATURE,
     ROBUSTNESS_CASES,
     claims,

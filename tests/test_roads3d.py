@@ -11,9 +11,9 @@ import pytest
 
 import sim
 import tracks
-from sim.identify import braked_ticks
-from sim.plant import Plant, PlantSettings
-from sim.scene import ROAD_GROUP
+from sim.physics.plant import Plant, PlantSettings
+from sim.physics.scene import ROAD_GROUP
+from sim.studies.identify import braked_ticks
 
 RADIUS = 100.0
 

@@ -12,10 +12,10 @@ import pyarrow.parquet as pq
 import pytest
 
 import sim
-import sim.sweep_command
-from sim.cli import main
-from sim.envelope import draw_maps
-from sim.sweep import load_spec
+import sim.frontends.sweep_command
+from sim.frontends.cli import main
+from sim.studies.envelope import draw_maps
+from sim.studies.sweep import load_spec
 
 SIX = """
 scenario = "gaydon"
@@ -79,7 +79,7 @@ def test_resume_on_a_complete_table_runs_nothing(six, capsys, monkeypatch):
     monkeypatch.chdir(six)
     before = _rows(six / "local" / "results.parquet")
     called = []
-    monkeypatch.setattr(sim.sweep_command, "iter_local",
+    monkeypatch.setattr(sim.frontends.sweep_command, "iter_local",
                         lambda *a, **k: called.append(a) or iter(()))
     assert main(["sweep", "six.toml", "--out", "local", "--resume", "--json"]) == 0
     assert called == [] or all(len(a[1]) == 0 for a in called)
@@ -89,7 +89,7 @@ def test_resume_on_a_complete_table_runs_nothing(six, capsys, monkeypatch):
 
 def test_an_interrupted_sweep_keeps_its_finished_rows(six, capsys, monkeypatch):
     monkeypatch.chdir(six)
-    real = sim.sweep_command.iter_local
+    real = sim.frontends.sweep_command.iter_local
 
     def two_then_ctrl_c(*args, **kwargs):
         results = real(*args, **kwargs)
@@ -100,13 +100,13 @@ def test_an_interrupted_sweep_keeps_its_finished_rows(six, capsys, monkeypatch):
         yield cut
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(sim.sweep_command, "iter_local", two_then_ctrl_c)
+    monkeypatch.setattr(sim.frontends.sweep_command, "iter_local", two_then_ctrl_c)
     assert main(["sweep", "six.toml", "--out", "cut", "--quiet", "--jobs", "1"]) == 130
     assert "interrupted: 2 of 6 cases ended" in capsys.readouterr().err  # the cut one: no
     rows = _rows(six / "cut" / "results.parquet")
     assert [r["case"] for r in rows] == [0, 1]
     # and --resume runs the other four
-    monkeypatch.setattr(sim.sweep_command, "iter_local", real)
+    monkeypatch.setattr(sim.frontends.sweep_command, "iter_local", real)
     assert main(["sweep", "six.toml", "--out", "cut", "--quiet", "--resume"]) == 0
     resumed = _rows(six / "cut" / "results.parquet")
     full = _rows(six / "local" / "results.parquet")
@@ -206,17 +206,18 @@ def test_map_names_a_missing_column(six, capsys):
 
 
 def test_a_crashed_case_is_an_error_row_and_the_sweep_goes_on(six, capsys, monkeypatch):
-    import sim.runner
+    import sim.experiment.closed_loop
 
     monkeypatch.chdir(six)
-    real = sim.runner.run
+    real = sim.experiment.closed_loop.run
 
     def crash_at_long_delays(exp, **kwargs):
         if exp.settings.scene.steering.delay > 0.5:
             raise MemoryError("simulated crash")
         return real(exp, **kwargs)
 
-    monkeypatch.setattr(sim.runner, "run", crash_at_long_delays)  # the forked workers too
+    # the forked workers too
+    monkeypatch.setattr(sim.experiment.closed_loop, "run", crash_at_long_delays)
     assert main(["sweep", "six.toml", "--out", "crash", "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
     rows = _rows(six / "crash" / "results.parquet")
@@ -228,7 +229,7 @@ def test_a_crashed_case_is_an_error_row_and_the_sweep_goes_on(six, capsys, monke
 
 
 def test_a_table_that_cannot_be_written_is_one_line_and_exit_1(six, capsys, monkeypatch):
-    import sim.sweep_command as command
+    import sim.frontends.sweep_command as command
 
     monkeypatch.chdir(six)
 

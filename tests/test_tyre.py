@@ -13,8 +13,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from tyre_files import write_tir
 
-from sim.rig import rig_forces, tyre_curves
-from sim.tyres import DEFAULT_TIR, TyreParameters
+from sim.physics.tyres import DEFAULT_TIR, TyreParameters
+from sim.studies.rig import rig_forces, tyre_curves
 from tracks import InputError
 
 

@@ -11,7 +11,10 @@ import numpy as np
 import pytest
 from tyre_files import write_tir
 
-from sim.identify import (
+from sim.physics.plant import Plant, PlantSettings
+from sim.physics.scene import SceneSettings, SteeringSettings, build_scene, load_car_spec
+from sim.physics.tyres import TyreParameters, TyreSettings
+from sim.studies.identify import (
     constant_steer,
     friction_limit,
     identify,
@@ -19,9 +22,6 @@ from sim.identify import (
     steering_step,
     wheel_loads_at_rest,
 )
-from sim.plant import Plant, PlantSettings
-from sim.scene import SceneSettings, SteeringSettings, build_scene, load_car_spec
-from sim.tyres import TyreParameters, TyreSettings
 from tracks import GRAVITY, InputError
 
 
@@ -246,7 +246,7 @@ def test_the_measured_cornering_stiffness_does_not_depend_on_the_timestep():
 
 
 def test_the_compiled_state_reader_agrees_with_mujocos_own_kinematics():
-    """The state read in C (``sim/_state.c``) against MuJoCo's own rotation matrix and a
+    """The state read in C (``sim/physics/_state.c``) against MuJoCo's own rotation matrix and a
     numpy projection, while the car rolls, pitches and yaws through a steady circle."""
     plant = Plant(None, PlantSettings())
     plant.place(1.0, 2.0, -0.4, 15.0)
@@ -276,7 +276,7 @@ def test_the_compiled_state_reader_agrees_with_mujocos_own_kinematics():
 
 
 def test_the_state_reader_refuses_arrays_it_cannot_read():
-    from sim._state import Reader
+    from sim.physics._state import Reader
     qpos, qvel = np.zeros(20), np.zeros(19)
     with pytest.raises(TypeError, match="float64"):
         Reader(qpos.astype(np.float32), qvel, qvel, 0, 0, (7, 8), (9, 10, 11, 12))

@@ -20,11 +20,11 @@ from pathlib import Path
 from typing import Any
 
 from emrac import ACTUATOR_MODELS
+from sim.physics.tyres import TYRE_MODES
 from tracks import InputError
 from tracks.errors import read_text
 
 from .settings import Settings, build_settings
-from .tyres import TYRE_MODES
 
 
 @dataclass(frozen=True)
@@ -68,7 +68,7 @@ SCHEMA: dict[str, Any] = {
     "name": Field("str", "custom"),
     "description": Field("str", ""),
     "laps": Field("int", 1, 1, 1000),
-    # a built-in name, package.module:Class or path/to/file.py:Class (sim.controllers)
+    # a built-in name, package.module:Class or path/to/file.py:Class (sim.experiment.controllers)
     "controller": Field("str", "emrac"),
     "controller_options": Field("options", {}),
     "track": {

@@ -22,16 +22,16 @@ import numpy as np
 import tracks
 from emrac import LookAheadPlanner, Measurement
 from emrac.interface import Controller, record_width
+from sim.physics.plant import Plant, PlantSettings
+from sim.physics.speed_control import SpeedController
+from sim.physics.tyres import FrictionMap
 from tracks import InputError, TrackProjector
 
 from .controllers import controller_label, make_controller, resolve_spec
-from .plant import Plant, PlantSettings
 from .progress import Progress
 from .scenario import Scenario
 from .settings import Settings
-from .speed_control import SpeedController
 from .trace import SCALARS, Trace
-from .tyres import FrictionMap
 
 STATUSES = ("finished", "left_road", "spun", "non_finite", "mujoco_warning", "stalled",
             "controller_error", "interrupted", "time_limit")

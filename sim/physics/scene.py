@@ -1,7 +1,7 @@
 """Building the physics scene with MjSpec: the car, the ground, the road mesh, the tyres and
 the steering actuator's delay and lag, all set before compiling.
 
-This module is the one door to the compiled tyre (``sim/tyre/mf_tyre.c``, built by
+This module is the one door to the compiled tyre (``sim/physics/tyre/mf_tyre.c``, built by
 ``pip install``): it loads the plugin library and declares one plugin instance for the
 four wheels, with the tyre property file's values as its configuration.
 """

@@ -10,9 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from sim.experiment.output import atomic_write
 from tracks import InputError
-
-from .output import atomic_write
 
 SHORT_STATUS = {"left_road": "left", "spun": "spun", "stalled": "stall", "time_limit": "time",
                 "non_finite": "nan", "mujoco_warning": "warn", "controller_error": "ctrl",

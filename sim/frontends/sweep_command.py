@@ -1,4 +1,4 @@
-"""``emrac-sim sweep`` and ``emrac-sim map``: the commands around ``sim.sweep``."""
+"""``emrac-sim sweep`` and ``emrac-sim map``: the commands around ``sim.studies.sweep``."""
 
 from __future__ import annotations
 
@@ -9,13 +9,21 @@ import tempfile
 import time
 from pathlib import Path
 
+from sim.experiment.closed_loop import InterruptFlag
+from sim.experiment.output import Interrupted, OutputError, check_writable, write_table
+from sim.experiment.progress import Progress, progress_wanted
+from sim.studies.sweep import (
+    Case,
+    case_key,
+    check_filter,
+    iter_local,
+    iter_ray,
+    load_spec,
+    run_case,
+)
 from tracks import InputError
 
-from .cli import EXIT_INTERRUPTED, EXIT_OK, Interrupted, OutputError
-from .output import check_writable, write_table
-from .progress import Progress, progress_wanted
-from .runner import InterruptFlag
-from .sweep import Case, case_key, check_filter, iter_local, iter_ray, load_spec, run_case
+from .exits import EXIT_INTERRUPTED, EXIT_OK
 
 CHECKPOINT_S = 10.0  # the table is rewritten at most this often while a sweep runs
 RANK_METRIC = "cross_track_rms_m"
@@ -136,7 +144,7 @@ def _checkpoint(table_path: Path, rows: list[dict], keys: list[str]) -> None:
 def _record(out: Path, result: dict) -> None:
     """A chosen case's recording; one that cannot be written is one line, and the case's
     row is kept."""
-    from .commands import write_recording
+    from sim.experiment.saving import write_recording
 
     name = result["view"].name
     path = out / "recordings" / f"{name}.rrd"
@@ -232,7 +240,7 @@ def _plot(args, spec, table_path: Path, out: Path) -> None:
         print("emrac-sim: --plot draws two-axis sweeps; this one has "
               f"{len(axes)} axes", file=sys.stderr)
         return
-    from .envelope import draw_maps
+    from sim.studies.envelope import draw_maps
 
     png = out / "map.png"
     draw_maps(_read_rows(table_path), axes[0], axes[1], png=png)
@@ -240,7 +248,7 @@ def _plot(args, spec, table_path: Path, out: Path) -> None:
 
 
 def cmd_map(args) -> int:
-    from .envelope import draw_maps
+    from sim.studies.envelope import draw_maps
 
     rows = _read_rows(args.table)
     controllers = [c.strip() for c in args.controllers.split(",")] if args.controllers \

@@ -146,7 +146,7 @@ static PyMethodDef reader_methods[] = {
 
 static PyTypeObject ReaderType = {
     PyVarObject_HEAD_INIT(NULL, 0)
-    .tp_name = "sim._state.Reader",
+    .tp_name = "sim.physics._state.Reader",
     .tp_basicsize = sizeof(Reader),
     .tp_flags = Py_TPFLAGS_DEFAULT,
     .tp_doc = "Reader(qpos, qvel, qacc, qpos_index, qvel_index, steer_q, spin_v): the car's "
@@ -158,7 +158,7 @@ static PyTypeObject ReaderType = {
 };
 
 static struct PyModuleDef module = {
-    PyModuleDef_HEAD_INIT, "_state", "Compiled state reading for sim.car.Car.", -1, NULL,
+    PyModuleDef_HEAD_INIT, "_state", "Compiled state reading for sim.physics.car.Car.", -1, NULL,
 };
 
 PyMODINIT_FUNC PyInit__state(void) {

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from .runner import RunResult
+from .closed_loop import RunResult
 
 STATE_NAMES = ("vy", "rz", "eta_e", "dpsi", "delta")
 ACCEL_WINDOW = 0.1  # s: lateral acceleration maxima are of its moving average over this
@@ -78,3 +78,17 @@ def compute_metrics(result: RunResult) -> dict:
         "failure_distance_m": result.distance if failed else None,
         "trace_sha256": tr.sha256(),
     }
+
+
+# The summary table the commands print: (metric, heading, format).
+SUMMARY_COLUMNS = (("scenario", "scenario", "{}"), ("track", "track", "{}"),
+           ("controller", "controller", "{}"),
+           ("status", "status", "{}"), ("cross_track_rms_m", "ηxt rms m", "{:.4f}"),
+           ("cross_track_max_m", "ηxt max m", "{:.4f}"), ("lateral_error_max_m", "ηe max m",
+                                                         "{:.4f}"),
+           ("steer_max_rad", "δf max rad", "{:.4f}"),
+           ("steer_rate_rms_rad_s", "δ̇f rms rad/s", "{:.4f}"),
+           ("lateral_accel_max_mps2", "ay max m/s²", "{:.2f}"),
+           ("switching_norm_max", "‖φN‖ max", "{:.4f}"),
+           ("slip_angle_max_rad", "α max rad", "{:.4f}"),
+           ("real_time_factor", "× real time", "{:.0f}"))

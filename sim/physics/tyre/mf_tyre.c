@@ -22,7 +22,7 @@
 // Conventions: ISO-W (TYDEX) axes: x forward in the road plane, z the road normal, y left.
 // kappa = -Vsx/|Vx| (positive when driving), alpha = atan(Vsy/|Vx|) (Fy < 0 for alpha > 0).
 //
-// State per wheel (mjData.plugin_state), in the order of the enum below; sim/tyres.py names
+// State per wheel (mjData.plugin_state), in the order of the enum below; sim/physics/tyres.py names
 // the same fields (keep the two in step). MU is the one input: the simulator writes the
 // road's friction there every control tick.
 

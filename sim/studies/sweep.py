@@ -37,10 +37,9 @@ from typing import Any
 
 import numpy as np
 
+from sim.experiment.scenario import SCHEMA, Field, _suggest, load_scenario
 from tracks import InputError
 from tracks.errors import read_text
-
-from .scenario import SCHEMA, Field, _suggest, load_scenario
 
 TOP_KEYS = ("name", "description", "scenario", "controllers", "set", "axes", "sample")
 RANGE_KEYS = ("start", "stop", "count", "scale")
@@ -244,7 +243,7 @@ def _samples(source: str, table: dict) -> dict[str, list]:
 
 def _validate_cases(spec: SweepSpec) -> None:
     """Every case's scenario, checked as ``emrac-sim run`` would, blamed on the SPEC."""
-    from .controllers import resolve_spec
+    from sim.experiment.controllers import resolve_spec
 
     spec.controllers = [resolve_spec(c, Path, spec.source) for c in spec.controllers]
     origin = {**{k: f"set.{k}" for k in spec.fixed}, **{k: f"axes.{k}" for k in spec.axes},
@@ -275,10 +274,10 @@ def run_case(scenario: str, case: Case, keep_trace: Path | None = None,
                            "controller": case.controller}
     view = None
     try:
-        from .commands import run_view
-        from .metrics import compute_metrics
-        from .output import write_table
-        from .runner import Experiment, run
+        from sim.experiment.closed_loop import Experiment, run
+        from sim.experiment.metrics import compute_metrics
+        from sim.experiment.output import write_table
+        from sim.experiment.saving import run_view
 
         exp = Experiment.build(load_scenario(scenario, case.overrides),
                                controller=case.controller)
@@ -341,7 +340,7 @@ def iter_local(scenario: str, cases: list[Case], jobs: int, keep: Path | None,
     started are cancelled and the ones under way end as interrupted."""
     from concurrent.futures import ProcessPoolExecutor
 
-    from .runner import as_they_finish
+    from sim.experiment.closed_loop import as_they_finish
 
     with ProcessPoolExecutor(max_workers=max(1, min(jobs, len(cases)))) as pool:
         futures = {pool.submit(run_case, scenario, c, keep, record): c for c in cases}

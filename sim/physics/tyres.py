@@ -3,7 +3,7 @@ per-tick writes of each wheel's road friction into the compiled scene.
 
 Three modes, a fidelity ladder (``tyres.mode`` in a scenario):
 
-- ``mf``: the Magic Formula 5.2 tyre of ``sim/tyre/mf_tyre.c``, a compiled MuJoCo engine
+- ``mf``: the Magic Formula 5.2 tyre of ``sim/physics/tyre/mf_tyre.c``, a compiled MuJoCo engine
   plugin: contact from a ray onto the road, a radial spring for the load, transient slip
   through relaxation lengths, combined slip, load dependence, the road's μ as λμ;
 - ``linear``: the same plugin with a linear tyre (Fy = −Cα·α, Fx = Cκ·κ, capped at μ·Fz),

@@ -15,10 +15,9 @@ from typing import Any
 
 import tracks
 from emrac import AdaptationGains, DesignWeights, LookAhead, VehicleParams
+from sim.physics.scene import SceneSettings, SteeringSettings
+from sim.physics.tyres import FrictionMap, FrictionPatch, TyreSettings
 from tracks import InputError
-
-from .scene import SceneSettings, SteeringSettings
-from .tyres import FrictionMap, FrictionPatch, TyreSettings
 
 
 @dataclass(frozen=True)

@@ -21,13 +21,12 @@ from pathlib import Path
 from typing import Any
 
 from emrac.interface import Controller
-
-from .commands import controller_units, run_label, write_recording
-from .metrics import compute_metrics
-from .output import write_json, write_table
-from .runner import Experiment, RunResult
-from .runner import run as run_experiment
-from .scenario import Scenario, known_scenarios, load_scenario
+from sim.experiment.closed_loop import Experiment, RunResult
+from sim.experiment.closed_loop import run as run_experiment
+from sim.experiment.metrics import compute_metrics
+from sim.experiment.output import write_json, write_table
+from sim.experiment.saving import controller_units, run_label, write_recording
+from sim.experiment.scenario import Scenario, known_scenarios, load_scenario
 
 Overrides = Mapping[str, Any] | Iterable[str] | None
 

@@ -4,7 +4,7 @@ Needs the ``[gym]`` extra (``pip install -e '.[gym]'``, gymnasium ≥ 1.0). Impo
 module registers ``emrac/Track-v0``::
 
     import gymnasium as gym
-    env = gym.make("sim.gym:emrac/Track-v0", scenario="gaydon")
+    env = gym.make("sim.frontends.gym:emrac/Track-v0", scenario="gaydon")
 
 **Action**: the front road-wheel angle command δf,des (rad), a Box of shape (1,) within
 ± the controller model's ``steer_limit``. The plant delays and lags it like any
@@ -38,12 +38,11 @@ try:
     import gymnasium
     from gymnasium import spaces
 except ImportError:  # pragma: no cover - the extra is missing
-    raise ImportError("sim.gym needs gymnasium: pip install -e '.[gym]'") from None
+    raise ImportError("sim.frontends.gym needs gymnasium: pip install -e '.[gym]'") from None
 
 from emrac import Measurement
-
-from .runner import Experiment, TickLoop, tick_loop
-from .scenario import load_scenario
+from sim.experiment.closed_loop import Experiment, TickLoop, tick_loop
+from sim.experiment.scenario import load_scenario
 
 ENV_ID = "emrac/Track-v0"
 # (Measurement field, unit, low, high): the observation vector, in order.
@@ -146,4 +145,4 @@ class TrackEnv(gymnasium.Env):
             self._loop = None
 
 
-gymnasium.register(id=ENV_ID, entry_point="sim.gym:TrackEnv")
+gymnasium.register(id=ENV_ID, entry_point="sim.frontends.gym:TrackEnv")

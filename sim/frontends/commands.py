@@ -3,74 +3,25 @@
 from __future__ import annotations
 
 import json
-import re
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
+from sim.experiment.closed_loop import Experiment, RunResult, run
+from sim.experiment.metrics import SUMMARY_COLUMNS, compute_metrics
+from sim.experiment.output import (
+    OutputError,
+    check_table_path,
+    check_writable,
+)
+from sim.experiment.progress import progress_wanted
+from sim.experiment.saving import run_label, write_outputs
+from sim.experiment.scenario import load_scenario
+from sim.studies.reproduction import ROBUSTNESS_CASES
 from tracks import InputError
 
-from .cli import EXIT_OK, ROBUSTNESS_CASES, Interrupted, OutputError, exit_code, exit_code_of
-from .metrics import compute_metrics
-from .output import atomic_write, check_table_path, check_writable, write_json, write_table
-from .progress import progress_wanted
-from .runner import Experiment, RunResult, run
-from .scenario import load_scenario
-
-
-def run_view(result: RunResult, name: str | None = None):
-    from viz import RunView
-
-    exp = result.experiment
-    g = exp.plant.car.geometry
-    return RunView(name or exp.scenario.name, exp.track, result.trace.columns(),
-                   g.wheelbase, g.track_width, g.lf, g.lr, g.wheel_radius, g.wheel_centre_z,
-                   controller=exp.controller_name)
-
-
-def run_label(exp: Experiment, track: bool = False, controller: bool = False) -> str:
-    """``<scenario>[-<track>][-<controller>][-<override hash>]``: the default output
-    folder's name, so that runs that differ never share one (the track and controller
-    parts appear when they were chosen apart from the scenario)."""
-    parts = [exp.scenario.name]
-    if track:
-        parts.append(exp.track.name)
-    if controller:
-        parts.append(exp.controller_name)
-    digest = exp.scenario.overrides_hash()
-    if digest:
-        parts.append(digest)
-    return "-".join(entity_safe(p) for p in parts)
-
-
-def entity_safe(text: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_.+-]", "_", text) or "_"
-
-
-def recording_id(result: RunResult, label: str | None = None) -> str:
-    """Unique per run: its label (scenario, track, controller, override hash) and the
-    time it started (the recorder adds a random tag too)."""
-    started = time.strftime("%Y%m%dT%H%M%S", time.localtime(result.started))
-    return f"{label or run_label(result.experiment)}-{started}"
-
-
-def write_recording(path: Path | None, results: list[tuple[str, RunResult]],
-                    live: bool = False, label: str | None = None) -> None:
-    """One recording of these runs, written complete to a temporary file and renamed.
-    A run may come as its ``RunView`` already (made in a worker process: a RunResult's
-    compiled MuJoCo model does not survive pickling)."""
-    from viz import RunView, record_runs
-
-    views = [r if isinstance(r, RunView) else run_view(r, name) for name, r in results]
-    first = results[0][1]
-    rid = None if isinstance(first, RunView) else \
-        recording_id(first, label if len(results) == 1 else None)
-    if path is None:
-        record_runs(views, None, live=live, recording_id=rid)
-        return
-    atomic_write(path, lambda tmp: record_runs(views, tmp, live=live, recording_id=rid))
+from .exits import EXIT_OK, exit_code, exit_code_of
 
 
 def check_live(args) -> None:
@@ -138,50 +89,6 @@ def make_folder(folder: Path) -> None:
     check_writable(folder / "metrics.json", "runs")
 
 
-def write_outputs(metrics_path: Path | None, metrics: dict | list, rrd: Path | None,
-                  results: list[tuple[str, RunResult]], live: bool = False,
-                  label: str | None = None, trace_path: Path | None = None) -> None:
-    """Metrics first (they are small and already computed), then the trace table, then
-    the recording; a file
-    that cannot be written is an ``OutputError`` that says what was kept, a Ctrl-C while
-    writing an ``Interrupted`` that does; each file is complete or absent."""
-    kept: list[str] = []
-    try:
-        if metrics_path is not None:
-            try:
-                write_json(metrics_path, metrics)
-            except OSError as exc:
-                raise OutputError(f"cannot write the metrics {metrics_path} ("
-                                  f"{exc.strerror or exc}); nothing was written") from None
-            kept.append(str(metrics_path))
-        if trace_path is not None:
-            result = results[0][1]
-            try:
-                write_table(trace_path, result.trace.to_arrow(controller_units(result)))
-            except OSError as exc:
-                keep = f"; kept {', '.join(kept)}" if kept else ""
-                raise OutputError(f"cannot write the trace {trace_path} ("
-                                  f"{exc.strerror or exc}){keep}") from None
-            kept.append(str(trace_path))
-        if rrd is not None or live:
-            try:
-                write_recording(rrd, results, live=live, label=label)
-            except (OSError, RuntimeError) as exc:
-                reason = getattr(exc, "strerror", None) or " ".join(str(exc).split())[:120]
-                keep = f"; kept {', '.join(kept)}" if kept else ""
-                raise OutputError(f"cannot write the recording {rrd} ({reason}){keep}") \
-                    from None
-    except KeyboardInterrupt:
-        keep = f"kept {', '.join(kept)}" if kept else "nothing was written"
-        raise Interrupted(f"interrupted while writing the outputs; {keep}") from None
-
-
-def controller_units(result: RunResult) -> dict[str, str]:
-    """The units of a controller's own columns, from its optional ``record_units()``."""
-    units = getattr(result.experiment.controller, "record_units", None)
-    return {f"ctrl_{k}": v for k, v in units().items()} if callable(units) else {}
-
-
 def _announce(exp: Experiment) -> None:
     laps = f"{exp.laps} laps of " if exp.laps > 1 else ""
     print(f"emrac-sim: running {exp.scenario.name}: {laps}{exp.track.name} "
@@ -189,20 +96,7 @@ def _announce(exp: Experiment) -> None:
           "run and keeps its outputs", file=sys.stderr, flush=True)
 
 
-COLUMNS = (("scenario", "scenario", "{}"), ("track", "track", "{}"),
-           ("controller", "controller", "{}"),
-           ("status", "status", "{}"), ("cross_track_rms_m", "ηxt rms m", "{:.4f}"),
-           ("cross_track_max_m", "ηxt max m", "{:.4f}"), ("lateral_error_max_m", "ηe max m",
-                                                         "{:.4f}"),
-           ("steer_max_rad", "δf max rad", "{:.4f}"),
-           ("steer_rate_rms_rad_s", "δ̇f rms rad/s", "{:.4f}"),
-           ("lateral_accel_max_mps2", "ay max m/s²", "{:.2f}"),
-           ("switching_norm_max", "‖φN‖ max", "{:.4f}"),
-           ("slip_angle_max_rad", "α max rad", "{:.4f}"),
-           ("real_time_factor", "× real time", "{:.0f}"))
-
-
-def print_summary(rows: list[dict], columns=COLUMNS) -> None:
+def print_summary(rows: list[dict], columns=SUMMARY_COLUMNS) -> None:
     texts = sum(1 for _, _, fmt in columns if fmt == "{}") - 1  # left-aligned text columns
     cells = [[label for _, label, _ in columns]]
     for row in rows:
@@ -289,7 +183,7 @@ def cmd_robustness(args) -> int:
 
 
 def cmd_report(args) -> int:
-    from .report import report
+    from sim.studies.report import report
 
     folders = list(args.folders) + [Path("runs") / name for name in args.scenario]
     if not folders:

@@ -16,22 +16,12 @@ import sys
 import warnings
 from pathlib import Path
 
+from sim.experiment.output import Interrupted, OutputError
 from tracks import GRAVITY, InputError, InputWarning
 
-TYRE_MODES = ("mf", "linear", "contact")  # sim.tyres.TYRE_MODES, without importing MuJoCo
+from .exits import EXIT_EARLY, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_OK
 
-EXIT_OK, EXIT_EARLY, EXIT_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
-
-
-class Interrupted(KeyboardInterrupt):
-    """Ctrl-C at a known stage: the message says which, and what was kept."""
-
-
-class OutputError(Exception):
-    """An output could not be written (a full disk, an I/O error): the message names the
-    file and says what was kept."""
-ROBUSTNESS_CASES = ("gaydon-no-actuator", "gaydon", "gaydon-slow-actuator")
-
+TYRE_MODES = ("mf", "linear", "contact")  # sim.physics.tyres.TYRE_MODES, without importing MuJoCo
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):  # one line, exit 2, like every other input error
@@ -183,10 +173,13 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
 
 # Commands that simulate live in their own modules, imported only when run, so that
 # `track` and errors stay quick.
-_COMMANDS = {"run": ("commands", "cmd_run"), "robustness": ("commands", "cmd_robustness"),
-             "report": ("commands", "cmd_report"), "sweep": ("sweep_command", "cmd_sweep"),
-             "map": ("sweep_command", "cmd_map"),
-             "compare": ("compare", "cmd_compare"), "bench": ("bench", "cmd_bench")}
+_COMMANDS = {"run": ("frontends.commands", "cmd_run"),
+             "robustness": ("frontends.commands", "cmd_robustness"),
+             "report": ("frontends.commands", "cmd_report"),
+             "sweep": ("frontends.sweep_command", "cmd_sweep"),
+             "map": ("frontends.sweep_command", "cmd_map"),
+             "compare": ("frontends.compare", "cmd_compare"),
+             "bench": ("frontends.bench_command", "cmd_bench")}
 
 
 def _dispatch(args) -> int:
@@ -248,14 +241,14 @@ def _cmd_track(args) -> int:
 
 def _check_tir(path: Path | None) -> None:
     if path is not None:
-        from .tyres import TyreParameters
+        from sim.physics.tyres import TyreParameters
 
         TyreParameters.load(path)  # bad files: one line, before anything runs
 
 
 def _cmd_identify(args) -> int:
     _check_tir(args.tir)
-    from .identify import identify
+    from sim.studies.identify import identify
 
     r = identify(args.tyre, params_file=args.tir)
     if args.json:
@@ -313,15 +306,15 @@ def _cmd_tyre(args) -> int:
     if not (0 < args.mu <= 2):
         raise InputError("--mu", f"expected a number in (0, 2], found {args.mu:g}")
     if args.png is not None:
-        from .output import check_writable
+        from sim.experiment.output import check_writable
 
         check_writable(args.png, "--png")
-    from .rig import plot_curves, tyre_curves
-    from .tyres import TyreParameters
+    from sim.physics.tyres import TyreParameters
+    from sim.studies.rig import plot_curves, tyre_curves
 
     result = tyre_curves(TyreParameters.load(args.tir), args.fz, args.mu, args.model)
     if args.png is not None:
-        from .output import atomic_write
+        from sim.experiment.output import atomic_write
 
         atomic_write(args.png, lambda tmp: plot_curves(result, tmp))
     if args.json:
@@ -338,16 +331,3 @@ def _cmd_tyre(args) -> int:
         print(f"figure: {args.png}")
     return EXIT_OK
 
-
-def exit_code(status: str) -> int:
-    if status == "finished":
-        return EXIT_OK
-    if status == "interrupted":
-        return EXIT_INTERRUPTED
-    return EXIT_EARLY
-
-
-def exit_code_of(statuses) -> int:
-    """One exit code for several runs: interrupted if any was, else the worst."""
-    codes = {exit_code(s) for s in statuses}
-    return EXIT_INTERRUPTED if EXIT_INTERRUPTED in codes else max(codes, default=EXIT_OK)

@@ -22,11 +22,10 @@ import mujoco
 import numpy as np
 from scipy.linalg import expm
 
+from sim.physics.plant import Plant, PlantSettings
+from sim.physics.scene import SceneSettings, SteeringSettings
+from sim.physics.tyres import WHEELS, TyreSettings
 from tracks import GRAVITY
-
-from .plant import Plant, PlantSettings
-from .scene import SceneSettings, SteeringSettings
-from .tyres import WHEELS, TyreSettings
 
 CONTROL_PERIOD = 0.01
 CIRCLE_RADIUS = 100.0  # m, ISO 4138's constant radius

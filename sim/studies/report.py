@@ -10,10 +10,10 @@ from pathlib import Path
 
 import numpy as np
 
+from sim.experiment.metrics import SUMMARY_COLUMNS
+from sim.experiment.output import atomic_write
 from tracks import InputError
 
-from .commands import COLUMNS
-from .output import atomic_write
 from .reproduction import ROBUSTNESS_CASES, claims
 
 RED, BLUE, ORANGE, GREY, GREEN = "#d62728", "#1f77b4", "#ff7f0e", "#7f7f7f", "#2ca02c"
@@ -219,7 +219,7 @@ def figure_5_9(cases: dict[str, SavedRun], path: Path) -> None:
 
 
 # the summary table's metric columns (the run's names and speed go elsewhere)
-METRIC_ROWS = tuple(c for c in COLUMNS if c[0] not in ("scenario", "track", "controller",
+METRIC_ROWS = tuple(c for c in SUMMARY_COLUMNS if c[0] not in ("scenario", "track", "controller",
                                                        "real_time_factor"))
 
 

@@ -9,16 +9,17 @@ import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+from sim.experiment.closed_loop import Experiment, InterruptFlag, as_they_finish, run
+from sim.experiment.controllers import resolve_spec
+from sim.experiment.metrics import compute_metrics
+from sim.experiment.output import check_writable
+from sim.experiment.progress import Progress, progress_wanted
+from sim.experiment.saving import run_view, write_outputs
+from sim.experiment.scenario import known_scenarios, load_scenario
 from tracks import InputError
 
-from .cli import exit_code_of
-from .commands import check_live, print_paths, print_summary, run_view, write_outputs
-from .controllers import resolve_spec
-from .metrics import compute_metrics
-from .output import check_writable
-from .progress import Progress, progress_wanted
-from .runner import Experiment, InterruptFlag, as_they_finish, run
-from .scenario import known_scenarios, load_scenario
+from .commands import check_live, print_paths, print_summary
+from .exits import exit_code_of
 
 TABLE = (("controller", "controller", "{}"), ("scenario", "scenario", "{}"),
          ("track", "track", "{}"),

@@ -4,7 +4,6 @@ ratios, not absolutes)."""
 
 from __future__ import annotations
 
-import json
 import statistics
 import tempfile
 import time
@@ -12,10 +11,9 @@ from pathlib import Path
 
 import mujoco
 
+from sim.experiment.closed_loop import Experiment, run
+from sim.experiment.scenario import load_scenario
 from tracks import InputError
-
-from .runner import Experiment, run
-from .scenario import load_scenario
 
 
 def _raw(exp: Experiment, ticks: int, nstep: int) -> float:
@@ -53,7 +51,7 @@ def benchmark(scenario: str = "gaydon", ticks: int = 5000, repeats: int = 3,
     if ticks < 1 or repeats < 1:
         raise InputError("bench", f"--ticks and --repeats must be ≥ 1, found {ticks}, "
                          f"{repeats}")
-    from .commands import write_recording
+    from sim.experiment.saving import write_recording
 
     sc = load_scenario(scenario, [f'tyres.mode="{tyre}"'] if tyre else None)
     exp = Experiment.build(sc)
@@ -138,97 +136,3 @@ class HeadingLaw:
     def step(self, m) -> float:
         return self.wheelbase * m.path_curvature - self.heading_gain * m.heading_error + \
             self.offset_gain * m.lookahead_offset / m.lookahead_distance
-
-
-def gym_benchmark(scenario: str = "gaydon", ticks: int = 5000, repeats: int = 3) -> dict:
-    """Ticks per second of the Gymnasium environment (``gymnasium.make``, its wrappers
-    included) steered by ``HeadingLaw`` on the observation vector, against the closed
-    loop with the scenario's own controller and with the same law, interleaved."""
-    import gymnasium
-    import numpy as np
-
-    from .gym import ENV_ID, OBSERVATION
-
-    names = [name for name, *_ in OBSERVATION]
-    kappa, psi, eta, dla = (names.index(n) for n in (
-        "path_curvature", "heading_error", "lookahead_offset", "lookahead_distance"))
-    law = HeadingLaw()
-    env = gymnasium.make(ENV_ID, scenario=scenario)
-    own = Experiment.build(load_scenario(scenario))
-    same = Experiment.build(load_scenario(scenario), controller=law)
-
-    def env_time() -> float:
-        obs, _ = env.reset()
-        action = np.zeros(1)
-        t0 = time.perf_counter()
-        for _ in range(ticks):
-            action[0] = law.wheelbase * obs[kappa] - law.heading_gain * obs[psi] + \
-                law.offset_gain * obs[eta] / obs[dla]
-            obs, _, terminated, truncated, _ = env.step(action)
-            if terminated or truncated:
-                obs, _ = env.reset()
-        return time.perf_counter() - t0
-
-    def loop_time(exp: Experiment) -> float:
-        timers: dict = {}
-        run(exp, max_ticks=ticks, timers=timers)
-        return timers["wall"] / timers["ticks"] * ticks
-
-    env_time(), loop_time(own), loop_time(same)  # warm-up
-    env_t, own_t, same_t = [], [], []
-    for _ in range(repeats):
-        env_t.append(env_time())
-        own_t.append(loop_time(own))
-        same_t.append(loop_time(same))
-    env.close()
-    med = statistics.median
-    return {
-        "scenario": scenario, "ticks": ticks, "repeats": repeats,
-        "env_ticks_per_s": ticks / med(env_t),
-        "closed_loop_ticks_per_s": ticks / med(own_t),
-        "closed_loop_same_law_ticks_per_s": ticks / med(same_t),
-        "env_ratio_to_closed_loop": med(o / e for o, e in zip(own_t, env_t, strict=True)),
-        "env_ratio_to_same_law": med(o / e for o, e in zip(same_t, env_t, strict=True)),
-    }
-
-
-def cmd_bench(args) -> int:
-    if args.gym:
-        try:
-            import gymnasium  # noqa: F401
-        except ImportError:
-            raise InputError("--gym", "needs gymnasium: pip install -e '.[gym]'") from None
-        r = gym_benchmark(args.scenario, args.ticks, args.repeats)
-        if args.json:
-            print(json.dumps(r, indent=2))
-            return 0
-        print(f"scenario {r['scenario']}, {r['ticks']} ticks, medians of {r['repeats']} "
-              "interleaved repeats")
-        print(f"  {'environment, heading law':32s} {r['env_ticks_per_s']:8.0f} ticks/s")
-        print(f"  {'closed loop, its own controller':32s} {r['closed_loop_ticks_per_s']:8.0f} "
-              f"ticks/s   environment at {r['env_ratio_to_closed_loop']:.2f}×")
-        print(f"  {'closed loop, the heading law':32s} "
-              f"{r['closed_loop_same_law_ticks_per_s']:8.0f} ticks/s   environment at "
-              f"{r['env_ratio_to_same_law']:.2f}×")
-        return 0
-    result = benchmark(args.scenario, args.ticks, args.repeats, args.tyre, args.against)
-    if args.json:
-        print(json.dumps(result, indent=2))
-        return 0
-    print(f"scenario {result['scenario']}, {result['tyre']} tyres, timestep "
-          f"{result['timestep_s'] * 1e3:g} ms, "
-          f"{result['physics_steps']} physics steps, medians of {args.repeats} interleaved "
-          "repeats (ratios: of each repeat's own quotients)")
-    print(f"  raw mj_step                 {result['raw_steps_per_s']:10.0f} steps/s")
-    print(f"  closed loop                 {result['closed_loop_steps_per_s']:10.0f} steps/s"
-          f"   ratio {result['ratio']:.2f}   {result['real_time_factor']:.0f}× real time")
-    print(f"  closed loop with recording  {result['closed_loop_recording_steps_per_s']:10.0f}"
-          f" steps/s   ratio {result['ratio_recording']:.2f}   recording overhead "
-          f"{100 * result['recording_overhead']:.1f} %")
-    if "against_tyre" in result:
-        print(f"  closed loop, {result['against_tyre']} tyres  "
-              f"{result['against_closed_loop_steps_per_s']:10.0f} steps/s   {result['tyre']} "
-              f"runs at {result['closed_loop_speed_ratio_to_against']:.2f}× its speed")
-    tick = result["per_tick_us"]
-    print("  per tick (µs): " + ", ".join(f"{k} {v:.1f}" for k, v in tick.items()))
-    return 0

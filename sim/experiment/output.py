@@ -14,6 +14,15 @@ from pathlib import Path
 from tracks import InputError
 
 
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C at a known stage: the message says which, and what was kept."""
+
+
+class OutputError(Exception):
+    """An output could not be written (a full disk, an I/O error): the message names the
+    file and says what was kept."""
+
+
 def check_writable(path: Path, option: str) -> Path:
     """Refuse an output path whose folder cannot take a new file (before the run)."""
     path = Path(path)

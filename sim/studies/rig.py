@@ -17,8 +17,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from .scene import declare_tyres
-from .tyres import ROAD_GROUP, STATE_FIELDS, TyreParameters
+from sim.physics.scene import declare_tyres
+from sim.physics.tyres import ROAD_GROUP, STATE_FIELDS, TyreParameters
 
 RIG_SPEED = 20.0  # m/s
 RIG_INERTIA = 1e15  # kg and kg·m²: held, not driven

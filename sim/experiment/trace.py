@@ -8,8 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from emrac.interface import record_slices, record_width
-
-from .tyres import RECORDED_FIELDS, WHEELS
+from sim.physics.tyres import RECORDED_FIELDS, WHEELS
 
 # Scalar columns, in the order the runner writes them each tick, and their units.
 SCALARS = (

@@ -1,0 +1,1 @@
+"""One run: scenarios and their settings, controllers, the closed loop, its trace and metrics."""

@@ -1,0 +1,108 @@
+"""A run's outputs: its label (the default folder's name), its recording and the files
+it writes, each complete or absent."""
+
+from __future__ import annotations
+
+import re
+import time
+from pathlib import Path
+
+from .closed_loop import Experiment, RunResult
+from .output import Interrupted, OutputError, atomic_write, write_json, write_table
+
+
+def run_view(result: RunResult, name: str | None = None):
+    from viz import RunView
+
+    exp = result.experiment
+    g = exp.plant.car.geometry
+    return RunView(name or exp.scenario.name, exp.track, result.trace.columns(),
+                   g.wheelbase, g.track_width, g.lf, g.lr, g.wheel_radius, g.wheel_centre_z,
+                   controller=exp.controller_name)
+
+
+def run_label(exp: Experiment, track: bool = False, controller: bool = False) -> str:
+    """``<scenario>[-<track>][-<controller>][-<override hash>]``: the default output
+    folder's name, so that runs that differ never share one (the track and controller
+    parts appear when they were chosen apart from the scenario)."""
+    parts = [exp.scenario.name]
+    if track:
+        parts.append(exp.track.name)
+    if controller:
+        parts.append(exp.controller_name)
+    digest = exp.scenario.overrides_hash()
+    if digest:
+        parts.append(digest)
+    return "-".join(entity_safe(p) for p in parts)
+
+
+def entity_safe(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.+-]", "_", text) or "_"
+
+
+def recording_id(result: RunResult, label: str | None = None) -> str:
+    """Unique per run: its label (scenario, track, controller, override hash) and the
+    time it started (the recorder adds a random tag too)."""
+    started = time.strftime("%Y%m%dT%H%M%S", time.localtime(result.started))
+    return f"{label or run_label(result.experiment)}-{started}"
+
+
+def write_recording(path: Path | None, results: list[tuple[str, RunResult]],
+                    live: bool = False, label: str | None = None) -> None:
+    """One recording of these runs, written complete to a temporary file and renamed.
+    A run may come as its ``RunView`` already (made in a worker process: a RunResult's
+    compiled MuJoCo model does not survive pickling)."""
+    from viz import RunView, record_runs
+
+    views = [r if isinstance(r, RunView) else run_view(r, name) for name, r in results]
+    first = results[0][1]
+    rid = None if isinstance(first, RunView) else \
+        recording_id(first, label if len(results) == 1 else None)
+    if path is None:
+        record_runs(views, None, live=live, recording_id=rid)
+        return
+    atomic_write(path, lambda tmp: record_runs(views, tmp, live=live, recording_id=rid))
+
+
+def write_outputs(metrics_path: Path | None, metrics: dict | list, rrd: Path | None,
+                  results: list[tuple[str, RunResult]], live: bool = False,
+                  label: str | None = None, trace_path: Path | None = None) -> None:
+    """Metrics first (they are small and already computed), then the trace table, then
+    the recording; a file
+    that cannot be written is an ``OutputError`` that says what was kept, a Ctrl-C while
+    writing an ``Interrupted`` that does; each file is complete or absent."""
+    kept: list[str] = []
+    try:
+        if metrics_path is not None:
+            try:
+                write_json(metrics_path, metrics)
+            except OSError as exc:
+                raise OutputError(f"cannot write the metrics {metrics_path} ("
+                                  f"{exc.strerror or exc}); nothing was written") from None
+            kept.append(str(metrics_path))
+        if trace_path is not None:
+            result = results[0][1]
+            try:
+                write_table(trace_path, result.trace.to_arrow(controller_units(result)))
+            except OSError as exc:
+                keep = f"; kept {', '.join(kept)}" if kept else ""
+                raise OutputError(f"cannot write the trace {trace_path} ("
+                                  f"{exc.strerror or exc}){keep}") from None
+            kept.append(str(trace_path))
+        if rrd is not None or live:
+            try:
+                write_recording(rrd, results, live=live, label=label)
+            except (OSError, RuntimeError) as exc:
+                reason = getattr(exc, "strerror", None) or " ".join(str(exc).split())[:120]
+                keep = f"; kept {', '.join(kept)}" if kept else ""
+                raise OutputError(f"cannot write the recording {rrd} ({reason}){keep}") \
+                    from None
+    except KeyboardInterrupt:
+        keep = f"kept {', '.join(kept)}" if kept else "nothing was written"
+        raise Interrupted(f"interrupted while writing the outputs; {keep}") from None
+
+
+def controller_units(result: RunResult) -> dict[str, str]:
+    """The units of a controller's own columns, from its optional ``record_units()``."""
+    units = getattr(result.experiment.controller, "record_units", None)
+    return {f"ctrl_{k}": v for k, v in units().items()} if callable(units) else {}
