@@ -80,7 +80,7 @@ class Experiment:
             spec = resolve_spec(controller, Path, "--controller")
             st = replace(st, controller=spec)
             sc = replace(sc, settings=st)
-        vehicle = st.vehicle
+        vehicle = st.nominal_model
         track = tracks.load_track(track_override or st.track.spec,
                                   max_curvature=vehicle.max_curvature,
                                   smoothing=st.track.smoothing, verge=st.track.verge)

@@ -29,7 +29,8 @@ from .settings import Settings
 
 # What a controller is built from: the settings and its [controller_options].
 Factory = Callable[[Settings, Mapping[str, Any]], Controller]
-INJECTED = ("period", "vehicle", "settings")  # constructor arguments filled in by name
+# constructor arguments filled in by name (``vehicle``: the old name of ``nominal_model``)
+INJECTED = ("period", "nominal_model", "vehicle", "settings")
 
 
 def _no_options(name: str, build: Callable[[Settings], Controller]) -> Factory:
@@ -46,13 +47,13 @@ def _no_options(name: str, build: Callable[[Settings], Controller]) -> Factory:
 
 _REGISTRY: dict[str, Factory] = {
     "emrac": _no_options("emrac", lambda s: Emrac(
-        s.vehicle, s.simulation.control_period, s.adaptation, s.design)),
+        s.nominal_model, s.simulation.control_period, s.adaptation, s.design)),
     "lqr": _no_options("lqr", lambda s: baselines.Lqr(
-        s.vehicle, s.simulation.control_period, s.design)),
+        s.nominal_model, s.simulation.control_period, s.design)),
     "pure-pursuit": _no_options("pure-pursuit", lambda s: baselines.PurePursuit(
-        s.vehicle, s.simulation.control_period)),
+        s.nominal_model, s.simulation.control_period)),
     "stanley": _no_options("stanley", lambda s: baselines.Stanley(
-        s.vehicle, s.simulation.control_period, s.baselines.stanley_gain,
+        s.nominal_model, s.simulation.control_period, s.baselines.stanley_gain,
         s.baselines.stanley_softening)),
 }
 BUILT_IN = tuple(_REGISTRY)
@@ -163,7 +164,8 @@ def construct(cls: type, spec: str, settings: Settings, options: Mapping[str, An
     except (TypeError, ValueError):  # no signature to read (a builtin): pass the options
         signature = None
     parameters = signature.parameters if signature is not None else {}
-    provided = {"period": settings.simulation.control_period, "vehicle": settings.vehicle,
+    provided = {"period": settings.simulation.control_period,
+                "nominal_model": settings.nominal_model, "vehicle": settings.nominal_model,
                 "settings": settings}
     for name in INJECTED:
         if name in parameters and name not in kwargs:

@@ -73,7 +73,7 @@ class Settings:
     simulation: SimulationSettings
     friction: FrictionMap
     scene: SceneSettings
-    vehicle: VehicleParams
+    nominal_model: VehicleParams
     design: DesignWeights
     adaptation: AdaptationGains
     lookahead: LookAhead
@@ -133,7 +133,7 @@ def _build(v: dict, resolve: Callable[[str], Path], controller: str) -> Settings
         simulation=SimulationSettings(sim["timestep"], sim["control_period"],
                                       sim["time_limit"], sim["stall_speed"],
                                       sim["stall_time"]),
-        friction=friction, scene=scene, vehicle=vehicle,
+        friction=friction, scene=scene, nominal_model=vehicle,
         design=DesignWeights(tuple(d["state_weights"]), d["input_weight"],
                              d["lyapunov_weight"]),
         adaptation=AdaptationGains(**v["adaptation"]),

@@ -89,7 +89,7 @@ class TrackEnv(gymnasium.Env):
         sc = load_scenario(scenario, overrides)
         self.experiment = Experiment.build(sc, track_override=self._track)
         self._key = key
-        limit = sc.settings.vehicle.steer_limit
+        limit = sc.settings.nominal_model.steer_limit
         self.action_space = spaces.Box(-limit, limit, shape=(1,), dtype=np.float64)
         self._limit = limit
         self._period = sc.settings.simulation.control_period
