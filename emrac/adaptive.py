@@ -26,7 +26,7 @@ the fifth state is the measured applied steering angle; otherwise it is the mode
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 from operator import mul, sub
 
@@ -49,19 +49,35 @@ class AdaptationGains:
     (m/s²); w rises linearly from 0 at ρ = ``linear_share_low`` to 1 at
     ``linear_share_high``. ``linear_share_high`` = 0 turns the weighting off (w = 1)."""
 
-    alpha: float = 1.0
-    beta_ratio: float = 0.1
-    switching_rate: float = 0.02
-    leakage: float = 0.05
-    switching_leakage: float = 0.5
-    switching_width: float = 0.01
-    switching_gain_max: float = 0.02
-    gain_bound: float = 3.0
-    freeze_speed: float = 3.0
-    linear_share_low: float = 0.8
-    linear_share_high: float = 0.9
-    linear_share_window: float = 2.0
-    linear_share_min_accel: float = 0.5
+    alpha: float = field(default=1.0, metadata={
+        "doc": "α: adaptation rate of the state and reference gains", "range": "[0, 1e6]"})
+    beta_ratio: float = field(default=0.1, metadata={
+        "doc": "β/α: the proportional part of the adaptive law", "range": "[0, 1e3]"})
+    switching_rate: float = field(default=0.02, metadata={
+        "doc": "αN: adaptation rate of the switching gain", "range": "[0, 1e3]"})
+    leakage: float = field(default=0.05, metadata={
+        "doc": "σ: σ-modification, leaks ΔK and KR towards their design", "unit": "1/s",
+        "range": "[0, 1e3]"})
+    switching_leakage: float = field(default=0.5, metadata={
+        "doc": "σN: leakage of the switching gain", "unit": "1/s", "range": "[0, 1e3]"})
+    switching_width: float = field(default=0.01, metadata={
+        "doc": "ε: width of the switching action's smooth sign", "range": "(0, 1e3]"})
+    switching_gain_max: float = field(default=0.02, metadata={
+        "doc": "KN,max: bound of the switching gain", "unit": "rad", "range": "[0, 1]"})
+    gain_bound: float = field(default=3.0, metadata={
+        "doc": "b: element-wise bound |ΔK| ≤ b·|K0|", "range": "[0, 100]"})
+    freeze_speed: float = field(default=3.0, metadata={
+        "doc": "adaptation is frozen below this speed", "unit": "m/s", "range": "[0, 50]"})
+    linear_share_low: float = field(default=0.8, metadata={
+        "doc": "adaptation weight w is 0 where the car delivers this share ρ of the linear "
+               "model's lateral acceleration or less", "range": "[0, 10]"})
+    linear_share_high: float = field(default=0.9, metadata={
+        "doc": "w is 1 from this share on (0: no weighting, w = 1)", "range": "[0, 10]"})
+    linear_share_window: float = field(default=2.0, metadata={
+        "doc": "low-pass window of both accelerations", "unit": "s", "range": "(0, 100]"})
+    linear_share_min_accel: float = field(default=0.5, metadata={
+        "doc": "below this predicted lateral acceleration w is held", "unit": "m/s²",
+        "range": "[0, 100]"})
 
     def __post_init__(self) -> None:
         for name, value in self.__dict__.items():
@@ -71,8 +87,9 @@ class AdaptationGains:
             raise ValueError("switching_width ε must be > 0")
         if self.linear_share_high > 0:
             if not self.linear_share_low < self.linear_share_high:
-                raise ValueError("linear_share_low must be below linear_share_high (or "
-                                 "linear_share_high 0: no weighting)")
+                raise ValueError(f"linear_share_low {self.linear_share_low:g} must be below "
+                                 f"linear_share_high {self.linear_share_high:g} (or set "
+                                 "linear_share_high = 0: no weighting)")
             if self.linear_share_window <= 0:
                 raise ValueError("linear_share_window must be > 0 s")
 
@@ -182,8 +199,8 @@ class Emrac:
         # low-pass's decay per tick.
         p = self.params
         self._weighted = g.linear_share_high > 0
-        self._cf_m = p.cornering_stiffness_front / p.mass
-        self._cr_m = p.cornering_stiffness_rear / p.mass
+        self._cf_m = p.cf / p.mass
+        self._cr_m = p.cr / p.mass
         self._share_decay = math.exp(-T / g.linear_share_window) if self._weighted else 0.0
 
     # -- interface -----------------------------------------------------------------------

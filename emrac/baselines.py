@@ -19,6 +19,7 @@ All saturate the command at ±δmax and its rate at the vehicle's steering-rate 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
 
 from .adaptive import Emrac
 from .design import DesignWeights
@@ -67,12 +68,23 @@ class PurePursuit(_Saturating):
         return u
 
 
+@dataclass(frozen=True)
+class BaselineGains:
+    """The baselines' own settings (the look-ahead is the planner's)."""
+
+    stanley_gain: float = field(default=1.0, metadata={
+        "doc": "Stanley's k in δ = −Δψ + atan(k·e / (ks + vx))", "range": "(0, 100]"})
+    stanley_softening: float = field(default=1.0, metadata={
+        "doc": "Stanley's softening speed ks", "unit": "m/s", "range": "(0, 100]"})
+
+
 class Stanley(_Saturating):
     name = "stanley"
     needs_front_axle = True
 
-    def __init__(self, params: VehicleParams, period: float, gain: float = 1.0,
-                 softening: float = 1.0):
+    def __init__(self, params: VehicleParams, period: float,
+                 gain: float = BaselineGains.stanley_gain,
+                 softening: float = BaselineGains.stanley_softening):
         if not (gain > 0 and softening > 0):
             raise ValueError("Stanley needs a positive gain and softening speed")
         self.gain, self.softening = gain, softening

@@ -8,7 +8,7 @@ zero-order-hold discretisation (Φ, Γ) of ẋm = Am xm + Bm κref at the contro
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
@@ -22,9 +22,17 @@ class DesignWeights:
     """LQR weights Qc (diagonal, per state; the 5th only with an actuator state) and Rc,
     and the Lyapunov weight QL = ``lyapunov_weight`` · I."""
 
-    state: tuple[float, ...] = (0.0, 1.0, 2.0, 20.0, 0.0)
-    input: float = 50.0
-    lyapunov_weight: float = 1.0
+    state_weights: tuple[float, ...] = field(default=(0.0, 1.0, 2.0, 20.0, 0.0), metadata={
+        "doc": "Qc: LQR state weights (vy, rz, ηe, Δψ, δa)", "range": "[0, )"})
+    input_weight: float = field(default=50.0, metadata={
+        "doc": "Rc: LQR input weight", "range": "(0, 1e9]"})
+    lyapunov_weight: float = field(default=1.0, metadata={
+        "doc": "w in the Lyapunov weight QL = w·I", "range": "(0, 1e9]"})
+
+    def __post_init__(self) -> None:
+        if len(self.state_weights) != 5:
+            raise ValueError(f"state_weights: expected 5 weights (vy, rz, ηe, Δψ, δa), found "
+                             f"{len(self.state_weights)}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -45,10 +53,10 @@ def design(p: VehicleParams, vx: float, w: DesignWeights | None = None) -> Refer
     w = w or DesignWeights()
     A, B, E = lateral_model(p, vx)
     n = p.state_size
-    Q = np.diag(np.asarray(w.state[:n], dtype=float))
+    Q = np.diag(np.asarray(w.state_weights[:n], dtype=float))
     Bc = B.reshape(n, 1)
-    S = solve_continuous_are(A, Bc, Q, np.array([[w.input]]))
-    K0 = -(Bc.T @ S).ravel() / w.input
+    S = solve_continuous_are(A, Bc, Q, np.array([[w.input_weight]]))
+    K0 = -(Bc.T @ S).ravel() / w.input_weight
     Am = A + np.outer(B, K0)
     c_eta = np.zeros(n)
     c_eta[2] = 1.0

@@ -11,7 +11,7 @@ the path kinematics η̇e = vy + vx Δψ, Δψ̇ = rz − vx κref.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -29,20 +29,35 @@ class VehicleParams:
     ``steer_limit`` δmax (rad); ``steer_rate_limit`` (rad/s).
     """
 
-    mass: float = 1600.0
-    yaw_inertia: float = 2700.0
-    lf: float = 1.2
-    lr: float = 1.6
-    cornering_stiffness_front: float = 140e3
-    cornering_stiffness_rear: float = 140e3
-    actuator_time_constant: float = 0.1
-    actuator_model: str = "lag"
-    steer_limit: float = 0.5
-    steer_rate_limit: float = 1.0
+    mass: float = field(default=1600.0, metadata={
+        "doc": "m: the vehicle's mass", "unit": "kg", "range": "(0, 1e5]"})
+    yaw_inertia: float = field(default=2700.0, metadata={
+        "doc": "Iz: yaw moment of inertia", "unit": "kg·m²", "range": "(0, 1e6]"})
+    lf: float = field(default=1.2, metadata={
+        "doc": "lf: CG to front axle", "unit": "m", "range": "(0, 20]"})
+    lr: float = field(default=1.6, metadata={
+        "doc": "lr: CG to rear axle", "unit": "m", "range": "(0, 20]"})
+    cornering_stiffness_front: float = field(default=140e3, metadata={
+        "doc": "Cf: front axle cornering stiffness", "unit": "N/rad", "range": "(0, 1e7]"})
+    cornering_stiffness_rear: float = field(default=140e3, metadata={
+        "doc": "Cr: rear axle cornering stiffness", "unit": "N/rad", "range": "(0, 1e7]"})
+    cornering_stiffness_scale: float = field(default=1.0, metadata={
+        "doc": "both stiffnesses × this: a model mismatch in one number", "range": "(0, 100]"})
+    actuator_model: str = field(default="lag", metadata={
+        "doc": "the actuator in the model: first-order lag, Padé delay, or none (ideal)",
+        "choices": ACTUATOR_MODELS})
+    actuator_time_constant: float = field(default=0.1, metadata={
+        "doc": "τsa: the modelled actuator's time constant (ignored with none)", "unit": "s",
+        "range": "[0, 1]"})
+    steer_limit: float = field(default=0.5, metadata={
+        "doc": "δmax: steering angle limit", "unit": "rad", "range": "(0, 1.5]"})
+    steer_rate_limit: float = field(default=1.0, metadata={
+        "doc": "steering rate limit", "unit": "rad/s", "range": "(0, 100]"})
 
     def __post_init__(self) -> None:
         positive = ("mass", "yaw_inertia", "lf", "lr", "cornering_stiffness_front",
-                    "cornering_stiffness_rear", "steer_limit", "steer_rate_limit")
+                    "cornering_stiffness_rear", "cornering_stiffness_scale", "steer_limit",
+                    "steer_rate_limit")
         for name in positive:
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
@@ -54,10 +69,22 @@ class VehicleParams:
         if not (math.isfinite(tau) and tau >= 0):
             raise ValueError(f"actuator_time_constant must be ≥ 0, got {tau!r}")
         if self.actuator_model != "none" and tau == 0:
-            raise ValueError("actuator_time_constant must be > 0 for the lag and Padé models "
-                             "(use actuator_model 'none' for an ideal actuator)")
+            raise ValueError("actuator_time_constant must be > 0 s for the lag and Padé models "
+                             "(or set actuator_model = 'none')")
+        if self.actuator_model == "none":  # the ideal actuator has no state: τsa means nothing
+            object.__setattr__(self, "actuator_time_constant", 0.0)
         if self.steer_limit >= math.pi / 2:
             raise ValueError(f"steer_limit must be below π/2, got {self.steer_limit}")
+
+    @property
+    def cf(self) -> float:
+        """Cf the model designs with: the front stiffness × the scale (N/rad)."""
+        return self.cornering_stiffness_front * self.cornering_stiffness_scale
+
+    @property
+    def cr(self) -> float:
+        """Cr the model designs with: the rear stiffness × the scale (N/rad)."""
+        return self.cornering_stiffness_rear * self.cornering_stiffness_scale
 
     @property
     def wheelbase(self) -> float:
@@ -78,7 +105,7 @@ def lateral_model(p: VehicleParams, vx: float) -> tuple[np.ndarray, np.ndarray, 
     if not vx > 0:
         raise ValueError(f"the model needs a positive speed, got {vx}")
     m, iz, lf, lr = p.mass, p.yaw_inertia, p.lf, p.lr
-    cf, cr = p.cornering_stiffness_front, p.cornering_stiffness_rear
+    cf, cr = p.cf, p.cr
     a11 = -(cf + cr) / (m * vx)
     a12 = -vx - (lf * cf - lr * cr) / (m * vx)
     a21 = -(lf * cf - lr * cr) / (iz * vx)

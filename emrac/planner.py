@@ -12,7 +12,7 @@ nominal actuator delay on the Gaydon-like track (docs/emrac.md).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 
 @dataclass(frozen=True)
@@ -20,15 +20,23 @@ class LookAhead:
     """ξla(vx) = clip(``time``·|vx|, ``minimum``, ``maximum``) (s, m, m); ``exact`` picks the
     pure-pursuit form."""
 
-    time: float = 0.6
-    minimum: float = 6.0
-    maximum: float = 30.0
-    exact: bool = False
+    time: float = field(default=0.6, metadata={
+        "doc": "look-ahead time: ξla = clip(time·vx, minimum, maximum) ahead of the CG",
+        "unit": "s", "range": "(0, 10]"})
+    minimum: float = field(default=6.0, metadata={
+        "doc": "shortest look-ahead distance", "unit": "m", "range": "(0, 500]"})
+    maximum: float = field(default=30.0, metadata={
+        "doc": "longest look-ahead distance", "unit": "m", "range": "(0, 500]"})
+    exact: bool = field(default=False, metadata={
+        "doc": "the exact (pure-pursuit) form of the reference curvature"})
 
     def __post_init__(self) -> None:
-        if not (self.time > 0 and 0 < self.minimum <= self.maximum):
-            raise ValueError("look-ahead needs time > 0 and 0 < minimum ≤ maximum, got "
-                             f"{self.time}, {self.minimum}, {self.maximum}")
+        if not self.time > 0:
+            raise ValueError(f"time must be > 0 s, got {self.time}")
+        if not self.minimum > 0:
+            raise ValueError(f"minimum must be > 0 m, got {self.minimum}")
+        if self.minimum > self.maximum:
+            raise ValueError(f"minimum {self.minimum:g} m exceeds maximum {self.maximum:g} m")
 
 
 class LookAheadPlanner:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import re
 import signal
 import subprocess
 import sys
@@ -18,10 +19,11 @@ from hypothesis import strategies as st
 
 import tracks
 from sim.experiment.scenario import SCHEMA, load_scenario
+from sim.experiment.scenario_text import resolved_text
 from sim.frontends.cli import main
 from tracks import InputError
 
-GOOD = (Path(__file__).parents[1] / "sim" / "scenarios" / "gaydon.toml").read_text()
+GOOD = resolved_text(load_scenario("gaydon"))  # the complete file, every key in its table
 HEADER = "# x_m,y_m,w_tr_right_m,w_tr_left_m\n"
 
 
@@ -61,8 +63,8 @@ SCENARIO_CASES = [
     (None, "seed", "0", ["seed", "unknown key"]),  # removed: runs are deterministic
     (None, "laps", "1.5", ["laps", "an integer"]),
     ("design", "state_weights", "[1.0, 2.0]", ["design.state_weights", "expected 5"]),
-    ("controller_model", "actuator_time_constant", "0.0",
-     ["controller_model.actuator_time_constant", "> 0 s"]),
+    ("nominal_model", "actuator_time_constant", "0.0",
+     ["nominal_model.actuator_time_constant", "> 0 s"]),
     ("tyres", "params_file", "3", ["tyres.params_file", "a string"]),
     ("adaptation", "linear_share_low", "0.95",
      ["adaptation.linear_share_low", "must be below linear_share_high 0.9"]),
@@ -117,7 +119,7 @@ def test_scenario_with_a_bad_table_and_patch(tmp_path, capsys):
     path.write_text(GOOD.replace("[steering]", "steering = 5\n[steering_old]"))
     err = _run_case(tmp_path, capsys, ["run", str(path), "--no-record"])
     assert "steering" in err
-    path.write_text(GOOD.replace("patches = []\n", "")
+    path.write_text(re.sub(r"^patches = \[\].*\n", "", GOOD, flags=re.M)
                     + "\n[[friction.patches]]\ns_start = 100.0\ns_end = 50.0\nmu = 0.5\n")
     err = _run_case(tmp_path, capsys, ["run", str(path), "--no-record"])
     assert "friction.patches[0].s_end" in err and "greater than s_start" in err
@@ -165,7 +167,7 @@ def test_bad_track_files(tmp_path, capsys, name, text, fragment, line):
 def test_bad_model_files(tmp_path, capsys, text, fragment):
     path = tmp_path / "car.xml"
     path.write_text(text)
-    err = _run_case(tmp_path, capsys, ["run", "--set", f"vehicle.model={json.dumps(str(path))}",
+    err = _run_case(tmp_path, capsys, ["run", "--set", f"plant.model={json.dumps(str(path))}",
                                        "--no-record"])
     assert fragment in err and str(path) in err
 
@@ -328,7 +330,7 @@ def test_a_relative_model_path_from_the_command_line_is_read_from_the_working_fo
         tmp_path, capsys, monkeypatch):
     (tmp_path / "car.xml").write_text("<mujoco><worldbody><body></mujoco>")
     monkeypatch.chdir(tmp_path)
-    err = _run_case(tmp_path, capsys, ["run", "--set", 'vehicle.model="car.xml"',
+    err = _run_case(tmp_path, capsys, ["run", "--set", 'plant.model="car.xml"',
                                        "--no-record"])
     assert "car.xml: invalid MJCF" in err and "no such model file" not in err
 

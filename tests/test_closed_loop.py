@@ -71,7 +71,7 @@ def test_robustness_cases_match_the_nominal_run():
     for name, (result, m) in cases.items():
         assert m["status"] == "finished", name
         assert 0.8 * nominal <= m["cross_track_rms_m"] <= 1.25 * nominal, name
-        limits = result.experiment.scenario["controller_model"]
+        limits = result.experiment.scenario["nominal_model"]
         assert m["steer_max_rad"] < limits["steer_limit"]
         rate = np.abs(np.diff(result.trace["steer_cmd"])) / 0.01
         assert rate.max() < limits["steer_rate_limit"], name
@@ -119,7 +119,7 @@ def test_gaydon_limit_runs_to_an_outcome():
 
 def test_leaving_the_road_ends_the_run_with_that_status():
     # Steering limited to 1 mrad cannot take the first corner.
-    result, m = drive("gaydon", "controller_model.steer_limit=0.001")
+    result, m = drive("gaydon", "nominal_model.steer_limit=0.001")
     assert m["status"] == "left_road"
     assert result.trace.ticks < 30000
     assert m["failure_time_s"] == m["sim_time_s"] and m["failure_distance_m"] > 300

@@ -82,7 +82,7 @@ def test_a_stalled_car_ends_the_run():
 
 def test_an_early_end_exits_1_with_valid_outputs(tmp_path, capsys):
     rrd, metrics = tmp_path / "r.rrd", tmp_path / "m.json"
-    rc = main(["run", "--set", "controller_model.steer_limit=0.001", "--rrd", str(rrd),
+    rc = main(["run", "--set", "nominal_model.steer_limit=0.001", "--rrd", str(rrd),
                "--metrics", str(metrics), "--quiet"])
     assert rc == 1
     m = json.loads(metrics.read_text())

@@ -163,10 +163,10 @@ def test_an_unknown_backend_is_refused(tmp_path, capsys):
 def test_samples_are_latin_hypercube_and_seeded(tmp_path):
     spec = tmp_path / "s.toml"
     spec.write_text('controllers = ["lqr"]\n[sample]\nn = 8\nseed = 3\n[sample.ranges]\n'
-                    '"controller_model.mass" = [1000.0, 2000.0]\n"laps" = [1, 9]\n')
+                    '"nominal_model.mass" = [1000.0, 2000.0]\n"laps" = [1, 9]\n')
     a, b = load_spec(spec), load_spec(spec)
     assert a.samples == b.samples and len(a.cases()) == 8
-    mass = np.array(a.samples["controller_model.mass"])
+    mass = np.array(a.samples["nominal_model.mass"])
     assert sorted(np.floor((mass - 1000.0) / 125.0).astype(int)) == list(range(8))  # 1 a stratum
     assert all(isinstance(v, int) for v in a.samples["laps"])  # an integer key stays integer
 

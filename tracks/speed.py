@@ -3,7 +3,7 @@ passes (docs/track.md)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -18,13 +18,19 @@ class SpeedLimits:
     and ``v_start`` (m/s). ``friction`` μ and ``friction_fraction`` cap alat at a safe
     fraction of μ·g on slippery roads."""
 
-    v_max: float = 20.0
-    lateral_accel: float = 1.5
-    accel: float = 0.25
-    brake: float = 0.4
-    v_start: float = 10.0
-    friction: float = 1.0
-    friction_fraction: float = 0.5
+    v_max: float = field(default=20.0, metadata={
+        "doc": "the profile's top speed", "unit": "m/s", "range": "(0, 80]"})
+    v_start: float = field(default=10.0, metadata={
+        "doc": "the speed at the start line", "unit": "m/s", "range": "(0, 80]"})
+    lateral_accel: float = field(default=1.5, metadata={
+        "doc": "alat: vlim = min(v_max, sqrt(alat/|κ|))", "unit": "m/s²", "range": "(0, 15]"})
+    accel: float = field(default=0.25, metadata={
+        "doc": "acceleration pass", "unit": "m/s²", "range": "(0, 10]"})
+    brake: float = field(default=0.4, metadata={
+        "doc": "braking pass", "unit": "m/s²", "range": "(0, 10]"})
+    friction: float = 1.0  # μ along the road: set by the run from its friction map
+    friction_fraction: float = field(default=0.5, metadata={
+        "doc": "alat is capped at this fraction of μ·g", "range": "(0, 1]"})
 
     def __post_init__(self) -> None:
         for name in ("v_max", "lateral_accel", "accel", "brake", "v_start", "friction",
@@ -32,6 +38,8 @@ class SpeedLimits:
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"speed limit {name} must be positive, got {value}")
+        if self.v_start > self.v_max:
+            raise ValueError(f"v_start {self.v_start:g} m/s exceeds v_max {self.v_max:g} m/s")
 
 
 @dataclass(frozen=True, eq=False)

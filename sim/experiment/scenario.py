@@ -1,37 +1,46 @@
 """Scenarios: TOML files, validated against one schema before anything is compiled.
 
-Every value has a type, a range and a default; unknown keys get a "did you mean"
-suggestion; cross-field rules (a timestep that divides the control period, laps only on a
-closed track) are checked after the fields. Errors are ``InputError``s naming the file and
-the key. ``--set key=value`` overrides go through the same checks.
+The schema is derived from the typed settings (``sim.experiment.settings``): every key has
+a type, a range and a default declared once, beside the object that owns it. Unknown keys
+get a "did you mean" suggestion; cross-field rules are the owners' own and are checked
+when the settings are built. Errors are ``InputError``s naming the file and the key;
+``--set key=value`` overrides go through the same checks. A file may start from another
+(``base = "gaydon"``, a shipped name or a path) and say only what it changes; renamed keys
+of older files load with one warning line each.
 """
 
 from __future__ import annotations
 
 import copy
+import dataclasses
 import difflib
 import hashlib
 import math
 import tomllib
+import types
+import typing
+import warnings
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from emrac import ACTUATOR_MODELS
-from sim.physics.tyres import TYRE_MODES
-from tracks import InputError
+from tracks import InputError, InputWarning
 from tracks.errors import read_text
 
-from .settings import Settings, build_settings
+from .settings import RENAMED, Settings, settings_fields
+
+# Keys of a scenario file that are not settings: what the file starts from.
+FILE_KEYS = ("base",)
 
 
 @dataclass(frozen=True)
 class Field:
-    """One scenario value: its ``kind`` ("float", "int", "bool", "str", "floats",
-    "patches", "options": a free table of keyword arguments), default, range and, for
-    strings, the allowed choices."""
+    """One scenario value: its ``kind`` ("float", "int", "bool", "str", "floats", "path",
+    "tables": a list of tables of ``item``'s keys, "options": a free table of keyword
+    arguments), default (as TOML writes it), range, the allowed choices of a string, its
+    unit and one-line meaning; ``path`` is "file" or "track" for values that name files."""
 
     kind: str
     default: Any
@@ -41,13 +50,17 @@ class Field:
     hi_open: bool = False
     choices: tuple[str, ...] | None = None
     unit: str = ""
+    doc: str = ""
+    path: str = ""
+    item: dict | None = None  # the schema of each table of a "tables" field
 
     def describe(self) -> str:
         if self.choices:
             return "one of " + ", ".join(repr(c) for c in self.choices)
         what = {"float": "a number", "int": "an integer", "bool": "true or false",
                 "str": "a string", "floats": "a list of numbers",
-                "patches": "a list of tables", "options": "a table"}[self.kind]
+                "path": "a string naming a file ('': none)", "tables": "a list of tables",
+                "options": "a table"}[self.kind]
         if self.lo is not None or self.hi is not None:
             lo = "" if self.lo is None else f"{'(' if self.lo_open else '['}{self.lo:g}"
             hi = "" if self.hi is None else f"{self.hi:g}{')' if self.hi_open else ']'}"
@@ -60,105 +73,63 @@ class Field:
         return what + (f" {self.unit}" if self.unit else "")
 
 
-def _pos(default, unit="", hi=None):
-    return Field("float", default, 0.0, hi, lo_open=True, unit=unit)
+def _interval(text: str) -> dict:
+    """``"(0, 80]"`` → lo 0 (open), hi 80; an empty end is unbounded."""
+    lo, hi = (part.strip() for part in text[1:-1].split(","))
+    return {"lo": float(lo) if lo else None, "hi": float(hi) if hi else None,
+            "lo_open": text[0] == "(", "hi_open": text[-1] == ")"}
 
 
-SCHEMA: dict[str, Any] = {
-    "name": Field("str", "custom"),
-    "description": Field("str", ""),
-    "laps": Field("int", 1, 1, 1000),
-    # a built-in name, package.module:Class or path/to/file.py:Class (sim.experiment.controllers)
-    "controller": Field("str", "emrac"),
-    "controller_options": Field("options", {}),
-    "track": {
-        "name": Field("str", "gaydon"),
-        "smoothing": Field("float", 3.0, 0.0, 50.0, unit="m"),
-        "verge": Field("float", 2.5, 0.0, 50.0, unit="m"),
-        "hills": Field("float", 0.0, 0.0, 50.0, unit="m (0: flat)"),
-        "banking": Field("float", 0.0, 0.0, 0.5, unit="rad (0: flat)"),
-    },
-    "speed": {
-        "v_max": _pos(20.0, "m/s", 80.0),
-        "v_start": _pos(10.0, "m/s", 80.0),
-        "lateral_accel": _pos(1.5, "m/s²", 15.0),
-        "accel": _pos(0.25, "m/s²", 10.0),
-        "brake": _pos(0.4, "m/s²", 10.0),
-        "friction_fraction": Field("float", 0.5, 0.0, 1.0, lo_open=True),
-    },
-    "simulation": {
-        "timestep": Field("float", 0.002, 0.0, 0.01, lo_open=True, unit="s"),
-        "control_period": Field("float", 0.01, 0.0, 0.1, lo_open=True, unit="s"),
-        "time_limit": Field("float", 0.0, 0.0, 1e6, unit="s (0: automatic)"),
-        "stall_speed": Field("float", 1.0, 0.0, 10.0, unit="m/s"),
-        "stall_time": _pos(3.0, "s", 100.0),
-    },
-    "tyres": {
-        "mode": Field("str", "mf", choices=TYRE_MODES),
-        "params_file": Field("str", ""),
-    },
-    "friction": {
-        "mu": Field("float", 1.0, 0.0, 2.0, lo_open=True),
-        "patches": Field("patches", []),
-    },
-    "steering": {
-        "mode": Field("str", "lag", choices=("lag", "none")),
-        "delay": Field("float", 0.06, 0.0, 1.0, unit="s"),
-        "lag": Field("float", 0.04, 0.0, 1.0, unit="s"),
-    },
-    "vehicle": {
-        "model": Field("str", ""),
-    },
-    "controller_model": {
-        "mass": _pos(1600.0, "kg", 1e5),
-        "yaw_inertia": _pos(2700.0, "kg·m²", 1e6),
-        "lf": _pos(1.2, "m", 20.0),
-        "lr": _pos(1.6, "m", 20.0),
-        "cornering_stiffness_front": _pos(140e3, "N/rad", 1e7),
-        "cornering_stiffness_rear": _pos(140e3, "N/rad", 1e7),
-        "cornering_stiffness_scale": _pos(1.0, "", 100.0),
-        "actuator_model": Field("str", "lag", choices=ACTUATOR_MODELS),
-        "actuator_time_constant": Field("float", 0.1, 0.0, 1.0, unit="s"),
-        "steer_limit": Field("float", 0.5, 0.0, 1.5, lo_open=True, unit="rad"),
-        "steer_rate_limit": _pos(1.0, "rad/s", 100.0),
-    },
-    "design": {
-        "state_weights": Field("floats", [0.0, 1.0, 2.0, 20.0, 0.0], 0.0, None),
-        "input_weight": _pos(50.0, "", 1e9),
-        "lyapunov_weight": _pos(1.0, "", 1e9),
-    },
-    "adaptation": {
-        "alpha": Field("float", 1.0, 0.0, 1e6),
-        "beta_ratio": Field("float", 0.1, 0.0, 1e3),
-        "switching_rate": Field("float", 0.02, 0.0, 1e3),
-        "leakage": Field("float", 0.05, 0.0, 1e3, unit="1/s"),
-        "switching_leakage": Field("float", 0.5, 0.0, 1e3, unit="1/s"),
-        "switching_width": _pos(0.01, "", 1e3),
-        "switching_gain_max": Field("float", 0.02, 0.0, 1.0, unit="rad"),
-        "gain_bound": Field("float", 3.0, 0.0, 100.0),
-        "freeze_speed": Field("float", 3.0, 0.0, 50.0, unit="m/s"),
-        "linear_share_low": Field("float", 0.8, 0.0, 10.0),
-        "linear_share_high": Field("float", 0.9, 0.0, 10.0),
-        "linear_share_window": Field("float", 2.0, 0.0, 100.0, lo_open=True, unit="s"),
-        "linear_share_min_accel": Field("float", 0.5, 0.0, 100.0, unit="m/s²"),
-    },
-    "lookahead": {
-        "time": _pos(0.6, "s", 10.0),
-        "minimum": _pos(6.0, "m", 500.0),
-        "maximum": _pos(30.0, "m", 500.0),
-        "exact": Field("bool", False),
-    },
-    "baselines": {
-        "stanley_gain": _pos(1.0, "", 100.0),
-        "stanley_softening": _pos(1.0, "m/s", 100.0),
-    },
-}
+def _toml_form(value: Any) -> Any:
+    """A default as a scenario file writes it."""
+    if value is None:
+        return ""
+    if isinstance(value, tuple):
+        return [_toml_form(v) for v in value]
+    if dataclasses.is_dataclass(value):
+        return {f.name: _toml_form(getattr(value, f.name)) for f in settings_fields(type(value))}
+    if isinstance(value, Path):
+        return str(value)
+    return copy.deepcopy(value)
 
-PATCH_KEYS = {"s_start": Field("float", 0.0, 0.0, None, unit="m"),
-              "s_end": Field("float", 0.0, 0.0, None, unit="m"),
-              "mu": Field("float", 1.0, 0.0, 2.0, lo_open=True),
-              "lateral_min": Field("float", -1e9, unit="m"),
-              "lateral_max": Field("float", 1e9, unit="m")}
+
+def _kind(hint: Any) -> tuple[str, type | None]:
+    """The schema kind of a field's type, and the dataclass of a list of tables."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if hint in (bool, int, float, str):
+        return hint.__name__, None
+    if origin is dict:
+        return "options", None
+    if origin is tuple and len(args) == 2 and args[1] is Ellipsis:
+        if args[0] is float:
+            return "floats", None
+        if dataclasses.is_dataclass(args[0]):
+            return "tables", args[0]
+    if origin in (typing.Union, types.UnionType) and Path in args:
+        return "path", None
+    raise TypeError(f"no scenario kind for {hint!r}")
+
+
+def schema_of(cls: type) -> dict[str, Any]:
+    """The TOML schema of a settings class: a ``Field`` per key, a dict per table."""
+    hints = typing.get_type_hints(cls)
+    out: dict[str, Any] = {}
+    for f in settings_fields(cls):
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        if dataclasses.is_dataclass(default) and "doc" not in f.metadata:
+            out[f.name] = schema_of(type(default))
+            continue
+        kind, item = _kind(hints[f.name])
+        meta = f.metadata
+        out[f.name] = Field(
+            kind, _toml_form(default), choices=meta.get("choices"), unit=meta.get("unit", ""),
+            doc=meta["doc"], path=meta.get("path", ""),
+            item=schema_of(item) if item is not None else None,
+            **(_interval(meta["range"]) if "range" in meta else {}))
+    return out
+
+
+SCHEMA: dict[str, Any] = schema_of(Settings)
 
 
 def scenario_dir() -> Path:
@@ -229,7 +200,7 @@ def _check_value(source: str, key: str, field: Field, value: Any) -> Any:
         if not isinstance(value, bool):
             raise bad(repr(value))
         return value
-    if kind == "str":
+    if kind in ("str", "path"):
         if not isinstance(value, str):
             raise bad(repr(value))
         if field.choices and value not in field.choices:
@@ -255,20 +226,15 @@ def _check_value(source: str, key: str, field: Field, value: Any) -> Any:
         if not isinstance(value, dict):
             raise bad(repr(value))
         return value
-    if kind == "patches":
+    if kind == "tables":
         if not isinstance(value, list):
             raise bad(repr(value))
         out = []
-        for i, patch in enumerate(value):
+        for i, table in enumerate(value):
             where = f"{key}[{i}]"
-            if not isinstance(patch, dict):
-                raise InputError(source, f"expected a table, found {patch!r}", where)
-            out.append(_check_table(source, where, PATCH_KEYS, patch, fill=True))
-            if not out[-1]["s_end"] > out[-1]["s_start"]:
-                raise InputError(source, "s_end must be greater than s_start", f"{where}.s_end")
-            if not out[-1]["lateral_max"] > out[-1]["lateral_min"]:
-                raise InputError(source, "lateral_max must be greater than lateral_min",
-                                 f"{where}.lateral_max")
+            if not isinstance(table, dict):
+                raise InputError(source, f"expected a table, found {table!r}", where)
+            out.append(_check_table(source, where, field.item, table, fill=True))
         return out
     raise AssertionError(kind)  # pragma: no cover
 
@@ -308,36 +274,6 @@ def _defaults(spec):
     return copy.deepcopy(spec.default)
 
 
-def _cross_checks(source: str, v: dict) -> None:
-    dt, period = v["simulation"]["timestep"], v["simulation"]["control_period"]
-    if dt > period:
-        raise InputError(source, f"timestep {dt:g} s is longer than the control period "
-                         f"{period:g} s", "simulation.timestep")
-    ratio = period / dt
-    if abs(ratio - round(ratio)) > 1e-9 * ratio:
-        raise InputError(source, f"timestep {dt:g} s does not divide the control period "
-                         f"{period:g} s", "simulation.timestep")
-    la = v["lookahead"]
-    if la["minimum"] > la["maximum"]:
-        raise InputError(source, f"minimum {la['minimum']:g} m exceeds maximum "
-                         f"{la['maximum']:g} m", "lookahead.minimum")
-    cm = v["controller_model"]
-    if cm["actuator_model"] != "none" and cm["actuator_time_constant"] <= 0:
-        raise InputError(source, "must be > 0 s for the lag and Padé models (or set "
-                         "actuator_model = 'none')", "controller_model.actuator_time_constant")
-    weights = v["design"]["state_weights"]
-    if len(weights) != 5:
-        raise InputError(source, f"expected 5 weights (vy, rz, ηe, Δψ, δa), found "
-                         f"{len(weights)}", "design.state_weights")
-    ad = v["adaptation"]
-    if ad["linear_share_high"] > 0 and ad["linear_share_low"] >= ad["linear_share_high"]:
-        raise InputError(source, f"linear_share_low {ad['linear_share_low']:g} must be below "
-                         f"linear_share_high {ad['linear_share_high']:g} (or set "
-                         "linear_share_high = 0: no weighting)", "adaptation.linear_share_low")
-    if v["speed"]["v_start"] > v["speed"]["v_max"]:
-        raise InputError(source, "v_start exceeds v_max", "speed.v_start")
-
-
 def parse_override(text: str) -> tuple[str, Any]:
     """``key=value`` with a TOML value; a bare word is taken as a string."""
     if "=" not in text:
@@ -350,6 +286,17 @@ def parse_override(text: str) -> tuple[str, Any]:
     except tomllib.TOMLDecodeError:
         value = raw
     return key, value
+
+
+def canonical_key(key: str, source: str = "--set") -> str:
+    """A dotted key with a renamed table's old name replaced, saying so in one line."""
+    table, dot, rest = key.partition(".")
+    if table not in RENAMED:
+        return key
+    new = RENAMED[table] + dot + rest
+    warnings.warn(InputWarning(f"{source}: {key} is now {new}; the old name still loads"),
+                  stacklevel=3)
+    return new
 
 
 def apply_override(raw: dict, key: str, value: Any) -> None:
@@ -399,45 +346,160 @@ def _not_text(item: Any):
     raise InputError("overrides", f"expected 'key=value' strings, found {item!r}")
 
 
+
+
+def _rename_tables(raw: dict, source: str) -> dict:
+    """Today's names for a file's renamed tables, one warning line for each."""
+    for old, new in RENAMED.items():
+        if old in raw:
+            if new in raw:
+                raise InputError(source, f"[{old}] is the old name of [{new}]: give one", old)
+            warnings.warn(InputWarning(f"{source}: [{old}] is now [{new}]; the old name "
+                                       "still loads"), stacklevel=4)
+            raw = {(new if k == old else k): v for k, v in raw.items()}
+    return raw
+
+
+def _parse(path: Path) -> dict:
+    text = read_text(path, "no such scenario file")
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(path, f"invalid TOML: {exc}") from None
+
+
+def scenario_path(spec: str, base_dir: Path | None = None) -> Path:
+    """A shipped scenario's file by name, or a file by path (relative ones from
+    ``base_dir`` when given, the folder of the file that names it)."""
+    if spec.endswith(".toml") or "/" in spec:
+        path = Path(spec)
+        return base_dir / path if base_dir is not None and not path.is_absolute() else path
+    path = scenario_dir() / f"{spec}.toml"
+    if not path.exists():
+        raise InputError("scenario", f"unknown scenario {spec!r}"
+                         f"{_suggest(spec, known_scenarios())}; known: "
+                         f"{', '.join(known_scenarios())}")
+    return path
+
+
+def _merge(base: dict, changes: dict, schema: dict) -> dict:
+    """``changes`` on top of ``base``: tables merge key by key, values replace."""
+    out = copy.deepcopy(base)
+    for key, value in changes.items():
+        spec = schema.get(key)
+        if isinstance(spec, dict) and isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value, spec)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def _absolute_paths(raw: dict, schema: dict, resolve) -> None:
+    """Paths a base file wrote, made to work from the file that derives from it."""
+    for key, value in raw.items():
+        spec = schema.get(key)
+        if isinstance(spec, dict) and isinstance(value, dict):
+            _absolute_paths(value, spec, resolve)
+        elif isinstance(spec, Field) and spec.path and isinstance(value, str) and value:
+            raw[key] = resolve_path(value, spec.path, resolve)
+
+
+def resolve_path(text: str, how: str, resolve) -> str:
+    """A ``path`` value with its file part resolved: "file" a plain path, "track" a
+    shipped track's name or a CSV / OpenDRIVE file (``FILE.xodr#ID,ID``)."""
+    if how == "track":
+        file, hash_, chain = text.partition("#")
+        return str(resolve(file)) + hash_ + chain if file.endswith((".csv", ".xodr")) \
+            else text
+    return str(resolve(text))
+
+
+def read_raw(path: Path, chain: tuple[Path, ...] = ()) -> dict:
+    """A scenario file's own keys on top of its base's (recursively), with renamed tables
+    under today's names; ``name`` and ``description`` are the file's own."""
+    source = str(path)
+    raw = _parse(path)
+    if not isinstance(raw.get("base", ""), str):
+        raise InputError(source, f"expected a scenario name or path, found "
+                         f"{raw['base']!r}", "base")
+    base = raw.pop("base", None)
+    raw = _rename_tables(raw, source)
+    if base is None:
+        return raw
+    base_path = scenario_path(base, path.parent)
+    if base_path.resolve() in chain or base_path.resolve() == path.resolve():
+        raise InputError(source, f"base {base!r} leads back to this file", "base")
+    parent = read_raw(base_path, (*chain, path.resolve()))
+    parent.pop("name", None)
+    parent.pop("description", None)
+    _absolute_paths(parent, SCHEMA, resolver(base_path.parent))
+    try:
+        _check_table(str(base_path), "", SCHEMA, parent, fill=False)
+    except InputError as err:  # the base's own error, named as the base
+        raise err from None
+    return _merge(parent, raw, SCHEMA)
+
+
+def build(cls: type, values: dict, source: str, resolve, prefix: str = "") -> Any:
+    """The typed settings of a checked table: paths resolved, lists as tuples, tables as
+    their classes. A rule the class refuses is an ``InputError`` at the key its message
+    starts with."""
+    kwargs: dict[str, Any] = {}
+    schema = schema_of(cls)
+    for f in settings_fields(cls):
+        spec, value = schema[f.name], values[f.name]
+        where = f"{prefix}.{f.name}" if prefix else f.name
+        default = f.default if f.default is not dataclasses.MISSING else None
+        if isinstance(spec, dict):
+            kwargs[f.name] = build(type(default), value, source, resolve, where)
+        elif spec.kind == "floats":
+            kwargs[f.name] = tuple(value)
+        elif spec.kind == "tables":
+            item = typing.get_args(typing.get_type_hints(cls)[f.name])[0]
+            kwargs[f.name] = tuple(build(item, table, source, resolve, f"{where}[{i}]")
+                                   for i, table in enumerate(value))
+        elif spec.kind == "path":
+            kwargs[f.name] = Path(resolve_path(value, spec.path, resolve)) if value else None
+        elif spec.path:
+            kwargs[f.name] = resolve_path(value, spec.path, resolve)
+        else:
+            kwargs[f.name] = copy.deepcopy(value)
+    try:
+        return cls(**kwargs)
+    except ValueError as exc:
+        message = str(exc)
+        first = message.split(" ", 1)[0].rstrip(":")
+        key = f"{prefix}.{first}" if prefix else first
+        raise InputError(source, message, key if first in schema else prefix or None) \
+            from None
+
+
 def load_scenario(spec: str | None = None,
                   overrides: Iterable[str] | Mapping[str, Any] | None = None) -> Scenario:
     """A scenario by name (shipped) or path; ``overrides`` are ``key=value`` strings or a
     mapping such as ``{"speed.v_max": 18.0}``."""
-    spec = spec or "gaydon"
-    if spec.endswith(".toml") or "/" in spec:
-        path = Path(spec)
-    else:
-        path = scenario_dir() / f"{spec}.toml"
-        if not path.exists():
-            raise InputError("scenario", f"unknown scenario {spec!r}"
-                             f"{_suggest(spec, known_scenarios())}; known: "
-                             f"{', '.join(known_scenarios())}")
+    path = scenario_path(spec or "gaydon")
     source = str(path)
-    text = read_text(path, "no such scenario file")
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(path, f"invalid TOML: {exc}") from None
-    pairs = normalise_overrides(overrides)
+    raw = read_raw(path)
+    pairs = [(canonical_key(key), value) for key, value in normalise_overrides(overrides)]
     overridden = set()
     for key, value in pairs:
         apply_override(raw, key, value)
         overridden.add(key)
+    resolve = resolver(path.parent)
     try:
         values = _check_table(source, "", SCHEMA, raw, fill=True)
+        if "name" not in raw:
+            values["name"] = path.stem
+        settings = build(Settings, values, source, resolve)
     except InputError as err:
         where = str(err.location)
         if any(where == key or where.startswith((f"{key}.", f"{key}[")) for key in overridden):
             raise InputError("--set", err.message, err.location) from None  # not the file
         raise
-    if "name" not in raw:
-        values["name"] = path.stem
-    _cross_checks(source, values)
-    resolve = resolver(path.parent)
     from .controllers import resolve_spec  # imports a user's module
 
     blame = "--set" if "controller" in overridden else source
     controller = resolve_spec(values["controller"], resolve, blame)
     return Scenario(values, source, path.parent,
-                    build_settings(values, source, resolve, controller), tuple(pairs))
-
+                    dataclasses.replace(settings, controller=controller), tuple(pairs))

@@ -1,143 +1,168 @@
-"""Typed settings: a validated scenario turned, once, into the objects a run is built from.
+"""Typed settings: every scenario key declared once, beside the object that owns it.
 
-``Scenario.values`` (the checked nested dict) stays the form that overrides, hashes and
-sweeps work on; everything that builds or drives a run reads ``Scenario.settings``
-instead, so a key is spelled in one place (here) and its type is known downstream.
+A scenario table is a frozen dataclass (``[speed]`` is ``tracks.SpeedLimits``,
+``[adaptation]`` is ``emrac.AdaptationGains``, …); a key is one of its fields whose
+``metadata`` holds a ``doc`` (its one-line meaning) and, where it applies, a ``unit``, a
+``range`` written as an interval (``"(0, 80]"``, ``"[0, )"``), ``choices`` and ``path``
+(``"file"``: a path beside the scenario file; ``"track"``: a track name or such a path).
+Its type comes from the annotation, its default from the field. Everything else is
+derived from ``Settings``: the TOML schema and its checks (``sim.experiment.scenario``),
+``--set``, the sweep's axis checks and the key reference (``emrac-sim scenario --keys``).
+Cross-field rules live in the owner's ``__post_init__``, raising a ``ValueError`` whose
+message starts with the field it blames.
 """
 
 from __future__ import annotations
 
-import copy
-from collections.abc import Callable
-from dataclasses import dataclass
+import dataclasses
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import tracks
 from emrac import AdaptationGains, DesignWeights, LookAhead, VehicleParams
+from emrac.baselines import BaselineGains
 from sim.physics.scene import SceneSettings, SteeringSettings
-from sim.physics.tyres import FrictionMap, FrictionPatch, TyreSettings
-from tracks import InputError
+from sim.physics.tyres import FrictionMap, TyreSettings
 
 
 @dataclass(frozen=True)
 class TrackChoice:
-    """``spec`` a shipped track's name or a centreline CSV's path; ``smoothing`` and
-    ``verge`` (m) as ``tracks.load_track`` takes them."""
+    """The track and how a centreline file becomes one."""
 
-    spec: str
-    smoothing: float
-    verge: float
-    hills: float = 0.0  # m: crests added along the track (tracks.with_heights)
-    banking: float = 0.0  # rad: the tightest corner's bank, the others in proportion
+    name: str = field(default="gaydon", metadata={
+        "doc": "gaydon, a shipped circuit (e.g. brandshatch), a TUMFTM CSV or an OpenDRIVE "
+               "file (FILE.xodr or FILE.xodr#ID,ID: those roads)", "path": "track"})
+    smoothing: float = field(default=3.0, metadata={
+        "doc": "σ of the centreline's smoothing (CSV tracks)", "unit": "m", "range": "[0, 50]"})
+    verge: float = field(default=2.5, metadata={
+        "doc": "verge width beside the road (CSV tracks)", "unit": "m", "range": "[0, 50]"})
+    hills: float = field(default=0.0, metadata={
+        "doc": "height of crests every 800 m along the track (0: flat)", "unit": "m",
+        "range": "[0, 50]"})
+    banking: float = field(default=0.0, metadata={
+        "doc": "the tightest corner's bank into the turn, the others in proportion (0: "
+               "flat)", "unit": "rad", "range": "[0, 0.5]"})
+
+    @property
+    def spec(self) -> str:
+        """What ``tracks.load_track`` takes."""
+        return self.name
 
 
 @dataclass(frozen=True)
 class SimulationSettings:
-    """Physics ``timestep`` and ``control_period`` (s); ``time_limit`` (s, 0: twice the
-    profile's duration plus 30 s); a car slower than ``stall_speed`` (m/s) for
-    ``stall_time`` (s) has stalled."""
+    """The physics and control clocks, and when a run ends early."""
 
-    timestep: float
-    control_period: float
-    time_limit: float
-    stall_speed: float
-    stall_time: float
+    timestep: float = field(default=SceneSettings.timestep, metadata={
+        "doc": "physics timestep (divides the control period)", "unit": "s",
+        "range": "(0, 0.01]"})
+    control_period: float = field(default=0.01, metadata={
+        "doc": "the controller's period", "unit": "s", "range": "(0, 0.1]"})
+    time_limit: float = field(default=0.0, metadata={
+        "doc": "the run's time limit (0: twice the speed profile's duration plus 30 s)",
+        "unit": "s", "range": "[0, 1e6]"})
+    stall_speed: float = field(default=1.0, metadata={
+        "doc": "a car slower than this for stall_time has stalled", "unit": "m/s",
+        "range": "[0, 10]"})
+    stall_time: float = field(default=3.0, metadata={
+        "doc": "see stall_speed", "unit": "s", "range": "(0, 100]"})
+
+    def __post_init__(self) -> None:
+        dt, period = self.timestep, self.control_period
+        if dt > period:
+            raise ValueError(f"timestep {dt:g} s is longer than the control period "
+                             f"{period:g} s")
+        ratio = period / dt
+        if abs(ratio - round(ratio)) > 1e-9 * ratio:
+            raise ValueError(f"timestep {dt:g} s does not divide the control period "
+                             f"{period:g} s")
 
     @property
     def steps_per_tick(self) -> int:
-        """Physics steps per control period (the scenario check makes it whole)."""
+        """Physics steps per control period (the check above makes it whole)."""
         return int(round(self.control_period / self.timestep))
 
 
 @dataclass(frozen=True)
-class BaselineSettings:
-    """Stanley's gain k and softening speed (m/s)."""
+class PlantModel:
+    """The car the physics simulates (the controller's model is ``[nominal_model]``)."""
 
-    stanley_gain: float
-    stanley_softening: float
+    model: Path | None = field(default=None, metadata={
+        "doc": "another MJCF car with the same names (empty: models/car.xml)",
+        "path": "file"})
 
 
 @dataclass(frozen=True)
 class Settings:
-    """Everything a scenario says, typed. ``vehicle`` is the controller's nominal model,
-    deliberately not the plant's identified one; ``scene`` is the plant's."""
+    """A whole scenario, typed: one field per top-level key or table. The plant is
+    ``tyres``, ``friction``, ``steering`` and ``plant``; ``nominal_model`` is the
+    controller's model of it, deliberately not the plant's identified one."""
 
-    name: str
-    description: str
-    laps: int
-    controller: str  # a registered name or module:Class / file.py:Class (path resolved)
-    controller_options: dict[str, Any]  # keyword arguments for the controller's class
-    track: TrackChoice
-    speed: tracks.SpeedLimits
-    simulation: SimulationSettings
-    friction: FrictionMap
-    scene: SceneSettings
-    nominal_model: VehicleParams
-    design: DesignWeights
-    adaptation: AdaptationGains
-    lookahead: LookAhead
-    baselines: BaselineSettings
+    name: str = field(default="custom", metadata={
+        "doc": "the scenario's name (default: its file's name)"})
+    description: str = field(default="", metadata={"doc": "one line saying what it is"})
+    laps: int = field(default=1, metadata={
+        "doc": "laps of a closed track", "range": "[1, 1000]"})
+    controller: str = field(default="emrac", metadata={
+        "doc": "emrac, lqr, pure-pursuit, stanley, package.module:Class or "
+               "path/to/file.py:Class"})
+    controller_options: dict[str, Any] = field(default_factory=dict, metadata={
+        "doc": "keyword arguments for the controller's class"})
+    track: TrackChoice = TrackChoice()
+    speed: tracks.SpeedLimits = tracks.SpeedLimits()
+    simulation: SimulationSettings = SimulationSettings()
+    tyres: TyreSettings = TyreSettings()
+    friction: FrictionMap = FrictionMap()
+    steering: SteeringSettings = SteeringSettings()
+    plant: PlantModel = PlantModel()
+    nominal_model: VehicleParams = VehicleParams()
+    design: DesignWeights = DesignWeights()
+    adaptation: AdaptationGains = AdaptationGains()
+    lookahead: LookAhead = LookAhead()
+    baselines: BaselineGains = BaselineGains()
+
+    @property
+    def scene(self) -> SceneSettings:
+        """What the physics scene is built from."""
+        return SceneSettings(timestep=self.simulation.timestep, steering=self.steering,
+                             model_path=self.plant.model, tyres=self.tyres)
 
 
-def build_settings(v: dict, source: str, resolve: Callable[[str], Path],
-                   controller: str) -> Settings:
-    """The typed settings of a checked scenario dict ``v``; ``resolve`` turns a path
-    written in the scenario into one to open, ``controller`` is the checked spec. A value
-    the dataclasses refuse is an ``InputError`` naming the scenario (the schema's ranges
-    catch nearly all first)."""
-    try:
-        return _build(v, resolve, controller)
-    except ValueError as exc:
-        raise InputError(source, str(exc)) from None
+# Tables renamed since scenario files were first written: old name → new name.
+RENAMED = {"controller_model": "nominal_model", "vehicle": "plant"}
+# What each table is for, in the generated files and the key reference.
+TABLE_DOCS = {
+    "track": "the road",
+    "speed": "the speed profile (docs/track.md): vlim = min(v_max, sqrt(alat/|κ|)), alat "
+             "capped at friction_fraction·μ·g; then acceleration and braking passes",
+    "simulation": "clocks and early ends",
+    "tyres": "the plant's tyres",
+    "friction": "the road's friction",
+    "steering": "the plant's steering actuator",
+    "plant": "the plant's car",
+    "nominal_model": "the controller's nominal single-track model (not the plant's)",
+    "design": "the reference-model design: LQR weights and the Lyapunov weight",
+    "adaptation": "the EMRAC adaptive law (docs/emrac.md)",
+    "lookahead": "the look-ahead planner",
+    "baselines": "the baseline controllers",
+}
 
 
-def _build(v: dict, resolve: Callable[[str], Path], controller: str) -> Settings:
-    def path_or_none(text: str) -> Path | None:
-        return resolve(text) if text else None
+def is_setting(f: dataclasses.Field) -> bool:
+    """A declared key: a field with a ``doc`` (the others are set by the run)."""
+    return "doc" in f.metadata
 
-    tr, sp, sim, st = v["track"], v["speed"], v["simulation"], v["steering"]
-    cm = v["controller_model"]
-    name = tr["name"]
-    file, hash_, chain = name.partition("#")  # FILE.xodr#ID,ID: the roads of a file
-    track_spec = str(resolve(file)) + hash_ + chain \
-        if file.endswith((".csv", ".xodr")) else name
-    friction = FrictionMap(v["friction"]["mu"], tuple(
-        FrictionPatch(p["s_start"], p["s_end"], p["mu"], p["lateral_min"], p["lateral_max"])
-        for p in v["friction"]["patches"]))
-    scene = SceneSettings(
-        timestep=sim["timestep"], steering=SteeringSettings(st["mode"], st["delay"], st["lag"]),
-        model_path=path_or_none(v["vehicle"]["model"]),
-        tyres=TyreSettings(v["tyres"]["mode"], path_or_none(v["tyres"]["params_file"])))
-    vehicle = VehicleParams(
-        mass=cm["mass"], yaw_inertia=cm["yaw_inertia"], lf=cm["lf"], lr=cm["lr"],
-        # the scale is a mismatch knob: both stiffnesses move together
-        cornering_stiffness_front=cm["cornering_stiffness_front"]
-        * cm["cornering_stiffness_scale"],
-        cornering_stiffness_rear=cm["cornering_stiffness_rear"] * cm["cornering_stiffness_scale"],
-        # the ideal actuator drops the state, so its time constant means nothing
-        actuator_time_constant=cm["actuator_time_constant"]
-        if cm["actuator_model"] != "none" else 0.0,
-        actuator_model=cm["actuator_model"], steer_limit=cm["steer_limit"],
-        steer_rate_limit=cm["steer_rate_limit"])
-    d, la = v["design"], v["lookahead"]
-    return Settings(
-        name=v["name"], description=v["description"], laps=v["laps"],
-        controller=controller,
-        controller_options=copy.deepcopy(v["controller_options"]),
-        track=TrackChoice(track_spec, tr["smoothing"], tr["verge"], tr["hills"],
-                          tr["banking"]),
-        speed=tracks.SpeedLimits(v_max=sp["v_max"], lateral_accel=sp["lateral_accel"],
-                                 accel=sp["accel"], brake=sp["brake"], v_start=sp["v_start"],
-                                 friction_fraction=sp["friction_fraction"]),
-        simulation=SimulationSettings(sim["timestep"], sim["control_period"],
-                                      sim["time_limit"], sim["stall_speed"],
-                                      sim["stall_time"]),
-        friction=friction, scene=scene, nominal_model=vehicle,
-        design=DesignWeights(tuple(d["state_weights"]), d["input_weight"],
-                             d["lyapunov_weight"]),
-        adaptation=AdaptationGains(**v["adaptation"]),
-        lookahead=LookAhead(la["time"], la["minimum"], la["maximum"], la["exact"]),
-        baselines=BaselineSettings(v["baselines"]["stanley_gain"],
-                                   v["baselines"]["stanley_softening"]))
 
+def settings_fields(cls: type) -> list[dataclasses.Field]:
+    """The fields of a settings class that are keys or tables, in declaration order."""
+    return [f for f in dataclasses.fields(cls)
+            if is_setting(f) or dataclasses.is_dataclass(_default(f))]
+
+
+def _default(f: dataclasses.Field) -> Any:
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    if f.default_factory is not dataclasses.MISSING:
+        return f.default_factory()
+    return None

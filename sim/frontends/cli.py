@@ -100,6 +100,16 @@ def _parser() -> argparse.ArgumentParser:
     mp.add_argument("--controllers", help="comma-separated (default: all in the table)")
     mp.add_argument("--png", type=Path, help="the figure (default beside the table)")
 
+    sc = sub.add_parser("scenario", help="a scenario resolved: what it changes from the "
+                        "defaults, or (--show) the complete file")
+    sc.add_argument("scenario", nargs="?", help="name or FILE.toml (default: gaydon)")
+    sc.add_argument("--show", action="store_true",
+                    help="print the complete resolved file, every key with its range")
+    sc.add_argument("--keys", action="store_true",
+                    help="print the reference of every key (Markdown)")
+    sc.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a scenario value first")
+
     t = sub.add_parser("track", help="print a track's figures")
     t.add_argument("track", nargs="?", default="gaydon")
     t.add_argument("--json", action="store_true")
@@ -179,7 +189,8 @@ _COMMANDS = {"run": ("frontends.commands", "cmd_run"),
              "sweep": ("frontends.sweep_command", "cmd_sweep"),
              "map": ("frontends.sweep_command", "cmd_map"),
              "compare": ("frontends.compare", "cmd_compare"),
-             "bench": ("frontends.bench_command", "cmd_bench")}
+             "bench": ("frontends.bench_command", "cmd_bench"),
+             "scenario": ("frontends.scenario_command", "cmd_scenario")}
 
 
 def _dispatch(args) -> int:

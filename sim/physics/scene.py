@@ -9,7 +9,7 @@ four wheels, with the tyre property file's values as its configuration.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import mujoco
@@ -33,9 +33,13 @@ class SteeringSettings:
     """The steering actuator: ``mode`` "lag" (transport delay then first-order lag) or
     "none" (the command goes straight to the steer servos); ``delay`` and ``lag`` in s."""
 
-    mode: str = "lag"
-    delay: float = 0.06
-    lag: float = 0.04
+    mode: str = field(default="lag", metadata={
+        "doc": "the plant's steering actuator: transport delay then first-order lag, or none "
+               "(commands go straight to the servos)", "choices": ("lag", "none")})
+    delay: float = field(default=0.06, metadata={
+        "doc": "transport delay", "unit": "s", "range": "[0, 1]"})
+    lag: float = field(default=0.04, metadata={
+        "doc": "first-order lag time constant", "unit": "s", "range": "[0, 1]"})
 
     @property
     def effective_delay(self) -> float:

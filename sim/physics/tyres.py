@@ -148,19 +148,32 @@ class FrictionPatch:
     """μ over s ∈ [s_start, s_end) (m) and lateral offset ∈ [lateral_min, lateral_max]
     (m from the centreline, positive left)."""
 
-    s_start: float
-    s_end: float
-    mu: float
-    lateral_min: float = -1e9
-    lateral_max: float = 1e9
+    s_start: float = field(default=0.0, metadata={
+        "doc": "where the patch starts along the road", "unit": "m", "range": "[0, )"})
+    s_end: float = field(default=0.0, metadata={
+        "doc": "where it ends (> s_start)", "unit": "m", "range": "[0, )"})
+    mu: float = field(default=1.0, metadata={"doc": "μ on the patch", "range": "(0, 2]"})
+    lateral_min: float = field(default=-1e9, metadata={
+        "doc": "its right edge, from the centreline (positive left)", "unit": "m"})
+    lateral_max: float = field(default=1e9, metadata={
+        "doc": "its left edge (> lateral_min)", "unit": "m"})
+
+    def __post_init__(self) -> None:
+        if not self.s_end > self.s_start:
+            raise ValueError("s_end must be greater than s_start")
+        if not self.lateral_max > self.lateral_min:
+            raise ValueError("lateral_max must be greater than lateral_min")
 
 
 @dataclass(frozen=True)
 class FrictionMap:
     """Road friction: ``mu`` everywhere except in the patches (the last matching wins)."""
 
-    mu: float = 1.0
-    patches: tuple[FrictionPatch, ...] = field(default_factory=tuple)
+    mu: float = field(default=1.0, metadata={
+        "doc": "road friction μ everywhere but on the patches", "range": "(0, 2]"})
+    patches: tuple[FrictionPatch, ...] = field(default=(), metadata={
+        "doc": "patches of other μ, each {s_start, s_end, mu, lateral_min, lateral_max}; "
+               "the last that matches wins"})
 
     def at(self, s: float, lateral: float) -> float:
         mu = self.mu
@@ -180,8 +193,13 @@ class TyreSettings:
     """``mode`` one of ``TYRE_MODES``; ``params_file`` the tyre property file of the
     plugin modes (None: ``models/passenger_car.tir``)."""
 
-    mode: str = "mf"
-    params_file: Path | None = None
+    mode: str = field(default="mf", metadata={
+        "doc": "mf: Magic Formula 5.2 (the compiled plugin); linear: the same plugin with "
+               "linear tyres (the controller model's assumption); contact: plain MuJoCo "
+               "contacts (near no-slip)", "choices": TYRE_MODES})
+    params_file: Path | None = field(default=None, metadata={
+        "doc": "a .tir tyre property file for the plugin modes (empty: "
+               "models/passenger_car.tir)", "path": "file"})
 
     @property
     def uses_plugin(self) -> bool:

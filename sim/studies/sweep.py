@@ -16,7 +16,7 @@ A SPEC is a TOML file::
     seed = 1
     method = "lhs"                       # or "random"
     [sample.ranges]
-    "controller_model.cornering_stiffness_front" = [70e3, 280e3]
+    "nominal_model.cornering_stiffness_front" = [70e3, 280e3]
 
 Every case is an ordinary run (its own ``trace_sha256``, the same as ``emrac-sim run`` with
 the same ``--set`` values gives). The table has a row per case: each swept key as its own
@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from sim.experiment.scenario import SCHEMA, Field, _suggest, load_scenario
+from sim.experiment.scenario import SCHEMA, Field, _suggest, canonical_key, load_scenario
 from tracks import InputError
 from tracks.errors import read_text
 
@@ -141,9 +141,11 @@ def load_spec(path: Path) -> SweepSpec:
         raise InputError(source, "expected a non-empty list of controller names",
                          "controllers")
     for key, value in need(dict, raw.get("set", {}), "set", "a table").items():
+        key = canonical_key(key, source)
         _check_key(source, key, f"set.{key}")
         spec.fixed[key] = value
     for key, value in need(dict, raw.get("axes", {}), "axes", "a table").items():
+        key = canonical_key(key, source)
         spec.axes[key] = _axis_values(source, key, value)
     if "sample" in raw:
         spec.samples = _samples(source, need(dict, raw["sample"], "sample", "a table"))
@@ -157,7 +159,7 @@ def _check_key(source: str, key: str, where: str) -> Field:
     f = _field_of(key)
     if f is None:
         raise InputError(source, "not a scenario key (e.g. friction.mu, steering.delay, "
-                         "controller_model.mass)", where)
+                         "nominal_model.mass)", where)
     return f
 
 
@@ -220,6 +222,7 @@ def _samples(source: str, table: dict) -> dict[str, list]:
         raise InputError(source, "expected a table of key = [low, high]", "sample.ranges")
     checked = {}
     for key, bounds in ranges.items():
+        key = canonical_key(key, source)
         where = f"sample.ranges.{key}"
         f = _check_key(source, key, where)
         if f.kind not in ("float", "int"):
