@@ -1,5 +1,5 @@
-"""The Python API (``import sim``), the README's Python section, and outputs that never
-overwrite each other."""
+"""The Python API (``import sim``), the Python of the README and docs/usage.md, and outputs
+that never overwrite each other."""
 
 from __future__ import annotations
 
@@ -18,6 +18,7 @@ from sim.experiment.trace import SCALARS
 from sim.frontends.cli import main
 
 README = Path(__file__).resolve().parents[1] / "README.md"
+USAGE = README.parent / "docs" / "usage.md"
 SHORT = {"simulation.time_limit": 2.0}
 
 
@@ -26,16 +27,41 @@ def test_the_api_docstrings_run_as_doctests():
     assert result.attempted >= 8 and result.failed == 0
 
 
+def _run_python_blocks(path: Path, text: str, minimum: int) -> dict:
+    blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    assert len(blocks) >= minimum
+    namespace: dict = {}
+    for block in blocks:  # one namespace, in order, as a reader would type them
+        exec(compile(block, path.name, "exec"), namespace)
+    return namespace
+
+
 def test_the_readme_python_section_runs(tmp_path, monkeypatch):
     text = README.read_text()
     section = text[text.index("\n## Python"):]
     section = section[:section.index("\n## ", 1)]
-    blocks = re.findall(r"```python\n(.*?)```", section, flags=re.S)
-    assert len(blocks) >= 3
     monkeypatch.chdir(tmp_path)
-    namespace: dict = {}
-    for block in blocks:  # one namespace, in order, as a reader would type them
-        exec(compile(block, "README.md", "exec"), namespace)
+    _run_python_blocks(README, section, 1)
+    assert (tmp_path / "out" / "metrics.json").exists()
+
+
+def test_the_readme_controller_file_runs(tmp_path, monkeypatch, capsys):
+    """The README writes my_controller.py with a heredoc, then drives it by its spec."""
+    text = README.read_text()
+    source = re.search(r"cat > my_controller.py <<'EOF'\n(.*?)\nEOF\n", text, flags=re.S)
+    assert source, "the README's heredoc of my_controller.py"
+    (tmp_path / "my_controller.py").write_text(source.group(1) + "\n")
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", "--controller", "my_controller.py:Heading", "--set",
+                 "controller_options.gain=0.6", "--set", "simulation.time_limit=5",
+                 "--no-record"]) == 1  # time_limit: only its first 5 s
+    assert "Heading" in capsys.readouterr().out
+
+
+def test_the_usage_python_blocks_run(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    namespace = _run_python_blocks(USAGE, USAGE.read_text(), 3)
+    assert namespace["result"].status == "time_limit"
 
 
 def test_the_package_root_is_the_api():
