@@ -91,22 +91,28 @@ class Centreline:
         """A function s ↦ ``values`` (one per sample) linearly interpolated, for one float
         at a time: plain-float arithmetic, several times cheaper per call than np.interp,
         for the control loop. It wraps on a closed loop and holds the ends of an open one."""
-        v, n, ds, closed = list(map(float, values)), self.size, self.spacing, self.closed
+        v, n, ds = list(map(float, values)), self.size, self.spacing
+        last = n - 1
 
-        def at(s: float) -> float:
+        def around(s: float) -> float:  # a closed loop
             f = s / ds
             i = int(f)
-            if closed:
-                i %= n
-                j = (i + 1) % n
-            else:
-                if i >= n - 1:
-                    return v[-1]
-                i = max(i, 0)
-                j = i + 1
-            return v[i] + (v[j] - v[i]) * (f - int(f))
+            fraction = f - i
+            i %= n
+            j = i + 1 if i < last else 0
+            return v[i] + (v[j] - v[i]) * fraction
 
-        return at
+        def along(s: float) -> float:  # an open track
+            f = s / ds
+            i = int(f)
+            if i >= last:
+                return v[-1]
+            fraction = f - i
+            if i < 0:
+                i = 0
+            return v[i] + (v[i + 1] - v[i]) * fraction
+
+        return around if self.closed else along
 
     def curvature_at(self, s: float | np.ndarray) -> np.ndarray:
         return self._interp(self.curvature, s)

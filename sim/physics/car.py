@@ -78,8 +78,9 @@ class Car:
         self._base_friction = [float(model.dof_frictionloss[k]) for k in self._spin_v]
         self._brakes: tuple[float, float] = (0.0, 0.0)  # front and rear brake torque set
         self.brake_limit = float(model.actuator_ctrlrange[self._wheel_act[0], 1])
-        # A view into MjData, made once: each attribute access would build a new array.
-        self._ctrl = data.ctrl
+        # A view into MjData, made once: each attribute access would build a new array (a
+        # memoryview: its item writes cost less than an array's).
+        self._ctrl = memoryview(data.ctrl)
         # The state's fields as a plain tuple, read in C (the closed loop's reader;
         # ``state`` wraps the same tuple as a VehicleState).
         self.read_state: Callable[[], tuple] = Reader(

@@ -39,8 +39,9 @@ class Plant:
         self.static_loads = static_wheel_loads(self.model)
         self.tyres = TyreModel(self.model, self.data, tyres, params, self.static_loads)
         self._chassis = self.model.body("chassis").id
-        self._drag_force = self.data.xfrc_applied[self._chassis]  # views into MjData
-        self._qvel = self.data.qvel
+        # Views into MjData (memoryviews: their items cost less than an array's to access)
+        self._drag_force = memoryview(self.data.xfrc_applied[self._chassis])
+        self._qvel = memoryview(self.data.qvel)
         self._drag_factor = 0.5 * AIR_DENSITY * settings.drag_area  # ½ρ·CdA
         self.timestep = settings.scene.timestep
         # Bound once: advance runs 100 times a simulated second.
@@ -74,7 +75,8 @@ class Plant:
         self._set_steering(steering)
         self._set_torque(torque)
         # aerodynamic drag ½ρ·CdA·|v|·v at the CG, in plain floats (numpy scalars are slower)
-        vx, vy = self._qvel[:2].tolist()
+        qvel = self._qvel
+        vx, vy = qvel[0], qvel[1]
         k = self._drag_factor * math.hypot(vx, vy)
         force = self._drag_force
         force[0], force[1] = -k * vx, -k * vy
