@@ -15,6 +15,7 @@ import time
 from collections.abc import Callable, Generator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -173,6 +174,199 @@ class LoopEnd:
 TickLoop = Generator["str | None", "float | None", LoopEnd]
 
 
+class TickParts(NamedTuple):
+    """A tick's parts, built once per run by ``tick_parts``; the loop calls them in turn."""
+
+    observe: Callable[[], bool]
+    judge: Callable[[int], str | None]
+    decide: Callable[[], tuple[float, tuple[float, ...]]]
+    record: Callable[[int, float, float, tuple[float, ...]], None]
+    driven: Callable[[], float]
+    rows: tuple[bytearray, bytearray, bytearray | None]  # scalars, controller, tyres
+
+
+def tick_parts(exp: Experiment, meas: Measurement, controller: Controller | None = None,
+               needs_front: bool = True, spent: list[float] | None = None) -> TickParts:
+    """Place the car at the start and build the parts of a tick, which share its state
+    (closure cells: ``observe`` writes them, the others read them, cheaper than passing
+    it along):
+
+    - ``observe()`` reads the car's state, projects it on the track (counting laps), takes
+      κref from the planner and fills ``meas``; False once the state is not finite;
+    - ``judge(k)``: the status tick ``k``'s state ends the run with (left the road, spun,
+      finished, stalled), or None while it goes on;
+    - ``decide()``: the speed controller's torque and each wheel's road friction;
+    - ``record(k, command, torque, mu)`` packs the tick's trace row, the controller's
+      record row (``controller.record_row``, when given) and the plugin tyres' state into
+      ``rows`` (float64 bytes; the tyres' None for contact tyres);
+    - ``driven()``: the distance along the track last observed.
+
+    ``needs_front`` False skips the front-axle offset; ``spent`` (projection, planner,
+    physics: s) collects the time of the first two."""
+    st, track, plant = exp.settings, exp.track, exp.plant
+    period = st.simulation.control_period
+    geometry = plant.car.geometry
+    projector, planner, speed_ctrl = exp.projector, exp.planner, exp.speed_controller
+    length, closed = track.length, track.closed
+    total_distance = length * exp.laps if closed else length
+    # Fast scalar lookups on the uniform grids.
+    desired_speed = track.sampler(exp.profile.speed)
+    desired_curvature = track.sampler(track.curvature)
+    wl, wr = track.width_left.tolist(), track.width_right.tolist()
+    verge, last, ds = track.verge, track.size - 1, track.spacing
+    preview = speed_ctrl.gains.preview
+    stall_speed, stall_time = st.simulation.stall_speed, st.simulation.stall_time
+    spin_slip = math.tan(SPIN_SIDESLIP)
+    uniform_mu = (exp.friction.mu,) * 4 if not exp.friction.patches else None
+    half_track, lf, lr = 0.5 * geometry.track_width, geometry.lf, geometry.lr
+    # On a road with heights the lateral offset is measured across its surface: the CG's
+    # offset from the path point along the banked road's lateral direction.
+    raised = track.has_heights
+    if raised:
+        road_z = track.sampler(track.elevation)
+        bank_cos, bank_sin = track.sampler(np.cos(track.bank)), track.sampler(np.sin(track.bank))
+        secant = (1.0 / np.cos(track.bank)).tolist()  # planar → across the surface, by chord
+    # Each tick's rows are packed as float64 bytes (0.15 µs; a numpy row assignment costs
+    # 0.6): keeping per-tick tuples of float objects instead cost about 3 µs a tick in
+    # allocation and cache misses.
+    scalar_rows, ctrl_rows, tyre_rows = bytearray(), bytearray(), bytearray()
+    tyre_view = plant.tyres.recorded_view()
+    pack_scalars = struct.Struct(f"{len(SCALARS)}d").pack
+    shapes = controller.record_shapes() if controller is not None else {}
+    pack_ctrl = struct.Struct(f"{record_width(shapes)}d").pack if shapes else None
+    # Bound methods and locals: the loop runs 100 times a simulated second, and attribute
+    # lookups are a measurable share of its own cost. The compiled walks from the hint
+    # each fall back (on None: nothing near the hint) to a search from further away.
+    read_state = plant.read_state
+    project_near, project_far = projector.project_near, projector.project_far
+    offset_near, offset_far = projector.offset_near, projector.offset_far
+    lookahead, reference_curvature = planner.distance_ahead_of_cg, planner.curvature
+    speed_step, friction_at = speed_ctrl.step, exp.friction.at
+    isfinite, cos, sin = math.isfinite, math.cos, math.sin
+    timing, clock = spent is not None, time.perf_counter
+
+    x0, y0, heading0 = exp.place_at_start()
+    speed_ctrl.reset()
+    hint = hint_la = projector.nearest_index(x0, y0, heading0)
+    laps_done, s_prev, slow_since = 0, 0.0, None
+    # The tick's state.
+    px = py = pz = yaw = roll = pitch = vx = vy = yaw_rate = steering = lateral_accel = 0.0
+    s = distance = offset = dpsi = cross_track = eta_la = kappa_des = kappa_ref = 0.0
+    v_des = 0.0
+
+    def observe() -> bool:
+        nonlocal px, py, pz, yaw, roll, pitch, vx, vy, yaw_rate, steering, lateral_accel, \
+            s, distance, offset, dpsi, cross_track, eta_la, kappa_des, kappa_ref, hint, \
+            hint_la, laps_done, s_prev
+        (px, py, pz, yaw, roll, pitch, vx, vy, yaw_rate, steering, lateral_accel,
+         _) = read_state()
+        if not isfinite(px + py + vx + yaw_rate):  # any inf or nan makes the sum one
+            return False
+        if timing:
+            t0 = clock()
+        s, offset, dpsi, hint = project_near(px, py, yaw, hint) or project_far(px, py, yaw)
+        if raised:
+            offset = offset * bank_cos(s) + (pz - road_z(s)) * bank_sin(s)
+        if closed and s < s_prev - 0.5 * length:
+            laps_done += 1
+        elif closed and s > s_prev + 0.5 * length:
+            laps_done -= 1
+        s_prev = s
+        distance = laps_done * length + s
+        cos_yaw, sin_yaw = cos(yaw), sin(yaw)
+        # ηxt along the car's lateral axis: −d / cos Δψ on the path's local tangent
+        # (within 0.2 mm of the exact line intersection on Brands Hatch, and cheaper).
+        if -0.3 < dpsi < 0.3 and -2.0 < offset < 2.0:
+            cross_track = -offset / cos(dpsi)
+        else:
+            cross_track, _ = offset_near(px, py, yaw, hint) or offset_far(px, py, yaw, hint)
+        xi = lookahead(vx)
+        ax, ay = px + xi * cos_yaw, py + xi * sin_yaw
+        eta_la, hint_la = offset_near(ax, ay, yaw, hint_la) or \
+            offset_far(ax, ay, yaw, hint_la)
+        if raised:  # the look-ahead offset across the banked surface there too
+            eta_la *= secant[hint_la]
+        if needs_front:
+            fx, fy = px + lf * cos_yaw, py + lf * sin_yaw
+            meas.front_axle_offset, _ = offset_near(fx, fy, yaw, hint) or \
+                offset_far(fx, fy, yaw, hint)
+        if timing:
+            t1 = clock()
+            spent[0] += t1 - t0
+        kappa_ref = reference_curvature(eta_la, vx, xi)
+        if timing:
+            spent[1] += clock() - t1
+        kappa_des = desired_curvature(s)
+        meas.vx, meas.vy, meas.yaw_rate, meas.steering = vx, vy, yaw_rate, steering
+        meas.reference_curvature, meas.lookahead_offset = kappa_ref, eta_la
+        meas.lookahead_distance, meas.heading_error = lr + xi, dpsi
+        meas.path_curvature, meas.cross_track_error = kappa_des, cross_track
+        return True
+
+    def judge(k: int) -> str | None:
+        nonlocal slow_since
+        i = int(s / ds)
+        if i > last:
+            i = last
+        if offset > wl[i] + verge or -offset > wr[i] + verge:
+            return "left_road"
+        if dpsi > SPIN_HEADING or dpsi < -SPIN_HEADING or \
+                abs(vy) > spin_slip * (vx if vx > 1.0 else 1.0):
+            return "spun"
+        if distance >= total_distance:
+            return "finished"
+        if vx < stall_speed:
+            slow_since = (k + 1) * period if slow_since is None else slow_since
+            if (k + 1) * period - slow_since >= stall_time:
+                return "stalled"
+        else:
+            slow_since = None
+        return None
+
+    def decide() -> tuple[float, tuple[float, ...]]:
+        nonlocal v_des
+        v_des = desired_speed(s)
+        v_ahead = desired_speed(s + (vx if vx > 1.0 else 1.0) * preview)
+        torque = speed_step(vx, v_des, v_ahead, period)
+        if uniform_mu:
+            return torque, uniform_mu
+        return torque, (friction_at(s + lf, offset + half_track),
+                        friction_at(s + lf, offset - half_track),
+                        friction_at(s - lr, offset + half_track),
+                        friction_at(s - lr, offset - half_track))
+
+    def record(k: int, command: float, torque: float, mu: tuple[float, ...]) -> None:
+        nonlocal scalar_rows, ctrl_rows, tyre_rows
+        scalar_rows += pack_scalars(
+            k * period, distance, px, py, pz, yaw, roll, pitch, vx, vy, yaw_rate,
+            kappa_des, kappa_ref, yaw_rate / vx if vx > 0.5 else 0.0, command,
+            steering, cross_track, offset, dpsi, eta_la, v_des, lateral_accel, torque,
+            mu[0], mu[1], mu[2], mu[3])
+        if pack_ctrl is not None:
+            ctrl_rows += pack_ctrl(*controller.record_row)
+        if tyre_view is not None:
+            tyre_rows += tyre_view.tobytes()
+
+    def driven() -> float:
+        return distance
+
+    return TickParts(observe, judge, decide, record, driven,
+                     (scalar_rows, ctrl_rows, tyre_rows if tyre_view is not None else None))
+
+
+def _timed(advance: Callable[..., None], spent: list[float]) -> Callable[..., None]:
+    """``advance`` adding its wall time to ``spent[2]``."""
+    clock = time.perf_counter
+
+    def timed_advance(steering: float, torque: float, mu: tuple[float, ...],
+                      nstep: int) -> None:
+        t0 = clock()
+        advance(steering, torque, mu, nstep)
+        spent[2] += clock() - t0
+
+    return timed_advance
+
+
 def tick_loop(exp: Experiment, meas: Measurement, record: Controller | None = None,
               max_ticks: int | None = None, timing: bool = False,
               interrupt: InterruptFlag | None = None, progress: bool = False,
@@ -185,169 +379,40 @@ def tick_loop(exp: Experiment, meas: Measurement, record: Controller | None = No
     tick (``record.record_row`` for the controller's columns, when given), ends the run if
     the yielded status said so, and steps the physics. It returns a ``LoopEnd``. The car
     is placed at the start when the generator starts; ``needs_front`` False skips the
-    front-axle offset (a controller that never reads it)."""
+    front-axle offset (a controller that never reads it). The tick's parts are built
+    then too (``tick_parts``): the loop only calls them in turn."""
     st = exp.settings
-    plant, track = exp.plant, exp.track
-    period = st.simulation.control_period
-    nstep = st.simulation.steps_per_tick
-    planner = exp.planner
-    geometry = plant.car.geometry
-    speed_ctrl = exp.speed_controller
-    projector = exp.projector
-    length, closed = track.length, track.closed
-    total_distance = length * exp.laps if closed else length
+    period, nstep = st.simulation.control_period, st.simulation.steps_per_tick
     limit = st.simulation.time_limit or (2.0 * exp.profile.duration * exp.laps + 30.0)
     ticks = int(math.ceil(limit / period)) + 1
     if max_ticks is not None:
         ticks = min(ticks, max_ticks)
-    # Each tick's rows are packed as float64 bytes (0.15 µs; a numpy row assignment costs
-    # 0.6): keeping per-tick tuples of float objects instead cost about 3 µs a tick in
-    # allocation and cache misses.
-    scalar_rows, ctrl_rows, tyre_rows = bytearray(), bytearray(), bytearray()
-    tyre_view = plant.tyres.recorded_view()
-    pack_scalars = struct.Struct(f"{len(SCALARS)}d").pack
-    shapes = record.record_shapes() if record is not None else {}
-    pack_ctrl = struct.Struct(f"{record_width(shapes)}d").pack if shapes else None
-
-    # Fast scalar lookups on the uniform grids.
-    desired_speed = track.sampler(exp.profile.speed)
-    desired_curvature = track.sampler(track.curvature)
-    wl, wr = track.width_left.tolist(), track.width_right.tolist()
-    verge = track.verge
-    n_samples = track.size
-    ds = track.spacing
-    preview = speed_ctrl.gains.preview
-
-    stall_speed, stall_time = st.simulation.stall_speed, st.simulation.stall_time
-    spin_slip = math.tan(SPIN_SIDESLIP)
-    uniform_mu = (exp.friction.mu,) * 4 if not exp.friction.patches else None
-    half_track, lf, lr = 0.5 * geometry.track_width, geometry.lf, geometry.lr
-    # On a road with heights the lateral offset is measured across its surface: the CG's
-    # offset from the path point along the banked road's lateral direction.
-    raised = track.has_heights
-    if raised:
-        road_z = track.sampler(track.elevation)
-        bank_cos, bank_sin = track.sampler(np.cos(track.bank)), track.sampler(np.sin(track.bank))
-        secant = (1.0 / np.cos(track.bank)).tolist()  # planar → across the surface, by chord
-
-    x0, y0, heading0 = exp.place_at_start()
-    speed_ctrl.reset()
-
+    out_of_time = "time_limit" if max_ticks is None else None  # the last tick's status
+    spent = [0.0, 0.0, 0.0] if timing else None  # projection, planner, physics (s)
+    observe, judge, decide, keep, driven, rows = tick_parts(exp, meas, record, needs_front,
+                                                            spent)
+    advance = exp.plant.advance if spent is None else _timed(exp.plant.advance, spent)
+    track = exp.track
+    prog = Progress(track.length * exp.laps if track.closed else track.length, progress)
+    show_progress = prog.enabled
     warnings: list[str] = []
     mujoco.set_mju_user_warning(warnings.append)
     status = "finished"
-    hint = projector.nearest_index(x0, y0, heading0)
-    hint_la = hint
-    laps_done, s_prev = 0, 0.0
-    slow_since = None
-    t_proj = t_plan = t_phys = 0.0
-    clock = time.perf_counter
-    prog = Progress(total_distance, progress)
     k = 0
-    distance = 0.0
-    # Bound methods and locals: the loop runs 100 times a simulated second, and attribute
-    # lookups are a measurable share of its own cost.
-    # The compiled walks from the hint, each falling back (on None: nothing near the
-    # hint) to the projector's search from further away.
-    read_state = plant.read_state
-    project_near, project_far = projector.project_near, projector.project_far
-    offset_near, offset_far = projector.offset_near, projector.offset_far
-    lookahead, reference_curvature = planner.distance_ahead_of_cg, planner.curvature
-    speed_step, advance = speed_ctrl.step, plant.advance
-    isfinite, cos, sin = math.isfinite, math.cos, math.sin
-    friction_at = exp.friction.at
-    show_progress = prog.enabled
     try:
         while k < ticks:
-            (px, py, pz, yaw, roll, pitch, vx, vy, yaw_rate, steering, lateral_accel,
-             _) = read_state()
-            if not isfinite(px + py + vx + yaw_rate):  # any inf or nan makes the sum one
+            if not observe():
                 status = "non_finite"
                 break
-            if timing:
-                t0 = clock()
-            s, offset, dpsi, hint = project_near(px, py, yaw, hint) or \
-                project_far(px, py, yaw)
-            if raised:
-                offset = offset * bank_cos(s) + (pz - road_z(s)) * bank_sin(s)
-            if closed and s < s_prev - 0.5 * length:
-                laps_done += 1
-            elif closed and s > s_prev + 0.5 * length:
-                laps_done -= 1
-            s_prev = s
-            distance = laps_done * length + s
-            cos_yaw, sin_yaw = cos(yaw), sin(yaw)
-            # ηxt along the car's lateral axis: −d / cos Δψ on the path's local tangent
-            # (within 0.2 mm of the exact line intersection on Brands Hatch, and cheaper).
-            if -0.3 < dpsi < 0.3 and -2.0 < offset < 2.0:
-                cross_track = -offset / cos(dpsi)
-            else:
-                cross_track, _ = offset_near(px, py, yaw, hint) or \
-                    offset_far(px, py, yaw, hint)
-            xi = lookahead(vx)
-            ax, ay = px + xi * cos_yaw, py + xi * sin_yaw
-            eta_la, hint_la = offset_near(ax, ay, yaw, hint_la) or \
-                offset_far(ax, ay, yaw, hint_la)
-            if raised:  # the look-ahead offset across the banked surface there too
-                eta_la *= secant[hint_la]
-            if needs_front:
-                fx, fy = px + lf * cos_yaw, py + lf * sin_yaw
-                meas.front_axle_offset, _ = offset_near(fx, fy, yaw, hint) or \
-                    offset_far(fx, fy, yaw, hint)
-            if timing:
-                t1 = clock()
-                t_proj += t1 - t0
-            kappa_ref = reference_curvature(eta_la, vx, xi)
-            if timing:
-                t_plan += clock() - t1
-            kappa_des = desired_curvature(s)
-            meas.vx, meas.vy, meas.yaw_rate, meas.steering = vx, vy, yaw_rate, steering
-            meas.reference_curvature, meas.lookahead_offset = kappa_ref, eta_la
-            meas.lookahead_distance, meas.heading_error = lr + xi, dpsi
-            meas.path_curvature, meas.cross_track_error = kappa_des, cross_track
             # End conditions, judged on this tick's state: said now (a Gymnasium step
             # returns them with the observation), applied once the tick is recorded.
-            i = int(s / ds)
-            if i > n_samples - 1:
-                i = n_samples - 1
-            ending = None
-            if offset > wl[i] + verge or -offset > wr[i] + verge:
-                ending = "left_road"
-            elif dpsi > SPIN_HEADING or dpsi < -SPIN_HEADING or \
-                    abs(vy) > spin_slip * (vx if vx > 1.0 else 1.0):
-                ending = "spun"
-            elif distance >= total_distance:
-                ending = "finished"
-            elif vx < stall_speed:
-                slow_since = (k + 1) * period if slow_since is None else slow_since
-                if (k + 1) * period - slow_since >= stall_time:
-                    ending = "stalled"
-            else:
-                slow_since = None
-            steer_cmd = yield ending or ("time_limit" if k + 1 >= ticks and max_ticks is None
-                                         else None)
-            if steer_cmd is None:
+            ending = judge(k)
+            command = yield ending or (out_of_time if k + 1 >= ticks else None)
+            if command is None:
                 status = "controller_error"
                 break
-            v_des = desired_speed(s)
-            v_ahead = desired_speed(s + (vx if vx > 1.0 else 1.0) * preview)
-            torque = speed_step(vx, v_des, v_ahead, period)
-            if uniform_mu:
-                mu = uniform_mu
-            else:
-                mu = (friction_at(s + lf, offset + half_track),
-                      friction_at(s + lf, offset - half_track),
-                      friction_at(s - lr, offset + half_track),
-                      friction_at(s - lr, offset - half_track))
-            scalar_rows += pack_scalars(
-                k * period, distance, px, py, pz, yaw, roll, pitch, vx, vy, yaw_rate,
-                kappa_des, kappa_ref, yaw_rate / vx if vx > 0.5 else 0.0, steer_cmd,
-                steering, cross_track, offset, dpsi, eta_la, v_des, lateral_accel, torque,
-                mu[0], mu[1], mu[2], mu[3])
-            if pack_ctrl is not None:
-                ctrl_rows += pack_ctrl(*record.record_row)
-            if tyre_view is not None:
-                tyre_rows += tyre_view.tobytes()
+            torque, mu = decide()
+            keep(k, command, torque, mu)
             k += 1
             if ending is not None:
                 status = ending
@@ -355,26 +420,21 @@ def tick_loop(exp: Experiment, meas: Measurement, record: Controller | None = No
             if interrupt is not None and interrupt.hit:
                 status = "interrupted"
                 break
-            if timing:
-                t4 = clock()
-                advance(steer_cmd, torque, mu, nstep)
-                t_phys += clock() - t4
-            else:
-                advance(steer_cmd, torque, mu, nstep)
+            advance(command, torque, mu, nstep)
             if warnings:
                 status = "mujoco_warning"
                 break
             if show_progress:
-                prog.update(distance)
+                prog.update(driven())
         else:
             if max_ticks is None:
                 status = "time_limit"  # simulation.time_limit passed before the finish
     finally:
         mujoco.set_mju_user_warning(None)
         prog.close()
-    return LoopEnd(status, k, max(distance, 0.0), scalar_rows, ctrl_rows,
-                   tyre_rows if tyre_view is not None else None, warnings,
-                   {"projection": t_proj, "planner": t_plan, "physics": t_phys})
+    projection, planner, physics = spent or (0.0, 0.0, 0.0)
+    return LoopEnd(status, k, max(driven(), 0.0), *rows, warnings,
+                   {"projection": projection, "planner": planner, "physics": physics})
 
 
 def as_they_finish(futures, interrupt: InterruptFlag):
