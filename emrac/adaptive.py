@@ -26,14 +26,17 @@ the fifth state is the measured applied steering angle; otherwise it is the mode
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import lru_cache
 from operator import mul, sub
+from typing import Any
 
 import numpy as np
 
+from . import recording
 from .design import DesignSchedule, DesignWeights, cached_schedule
-from .interface import Measurement, record_slices, record_width
+from .interface import Measurement, RecordLayout, record_slices, record_width
 from .model import VehicleParams, saturate_steering
 
 
@@ -94,7 +97,7 @@ class AdaptationGains:
                 raise ValueError("linear_share_window must be > 0 s")
 
 
-def _record_layout(n: int) -> dict[str, tuple[int, ...]]:
+def _record_shapes(n: int) -> dict[str, tuple[int, ...]]:
     """x, xm, xe (= xm − x), ye, K, KR, KN, φN, u, ΔK, ΔKR, the linear share ρ (as last
     judged; 1 before the first judgement) and the weight w: the per-tick record."""
     return {"x": (n,), "xm": (n,), "xe": (n,), "ye": (), "K": (n,), "KR": (), "KN": (),
@@ -173,7 +176,7 @@ class Emrac:
         self.adapt = adapt
         self.schedule: DesignSchedule = cached_schedule(params, period, self.weights)
         self.n = params.state_size
-        self._layout = _record_layout(self.n)
+        self._shapes = _record_shapes(self.n)
         self._use_measured_steering = params.actuator_model == "lag"
         tau = params.actuator_time_constant
         self._actuator_decay = {"lag": math.exp(-period / tau) if tau > 0 else 0.0,
@@ -225,7 +228,7 @@ class Emrac:
         self.linear_weight = 1.0
         self._eta = self._dpsi = 0.0
         self._started = False
-        self.record_row = [0.0] * record_width(self._layout)
+        self.record_row = [0.0] * record_width(self._shapes)
 
     def step(self, m: Measurement) -> float:
         g, T, n = self.gains, self.period, self.n
@@ -325,12 +328,23 @@ class Emrac:
         return i if i < self._last else self._last
 
     def record_shapes(self) -> dict[str, tuple[int, ...]]:
-        return dict(self._layout)
+        return dict(self._shapes)
+
+    def record_layout(self) -> RecordLayout:
+        """States against the reference model, gains and ‖φN‖ (``emrac.recording``)."""
+        return recording.layout(self.n)
+
+    def run_metrics(self, signals: Mapping[str, np.ndarray],
+                    trace: Mapping[str, np.ndarray]) -> dict[str, Any]:
+        """ηe max, the model-following errors' RMS, ‖φN‖ max, and whether the adapted
+        gains stayed within their bounds at the run's speeds."""
+        return {**recording.metrics(signals), "gains_within_bounds": self.within_bounds_along(
+            trace["vx"], signals["delta_K"], signals["delta_KR"], signals["KN"])}
 
     def record(self) -> dict:
         row = self.record_row
-        return {name: np.array(row[sl]) if self._layout[name] else row[sl.start]
-                for name, sl in record_slices(self._layout).items()}
+        return {name: np.array(row[sl]) if self._shapes[name] else row[sl.start]
+                for name, sl in record_slices(self._shapes).items()}
 
     # -- inspection ----------------------------------------------------------------------
     @property

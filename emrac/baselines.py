@@ -52,6 +52,9 @@ class _Saturating:
     def record_shapes(self) -> dict[str, tuple[int, ...]]:
         return {"u": (), "u_unsaturated": ()}
 
+    def record_units(self) -> dict[str, str]:
+        return {"u": "rad", "u_unsaturated": "rad"}
+
     def record(self) -> dict:
         return {"u": self.record_row[0], "u_unsaturated": self.record_row[1]}
 

@@ -179,3 +179,36 @@ def test_lateral_acceleration_maximum_ignores_a_one_step_spike():
     spiked = compute_metrics(dataclasses.replace(result, trace=trace))
     assert spiked["lateral_accel_max_mps2"] < 10  # averaged over 0.1 s: 10 ticks
     assert spiked["lateral_accel_max_mps2"] > m["lateral_accel_max_mps2"]
+
+
+def test_the_controller_metrics_come_from_the_controller():
+    """EMRAC's own metrics are its ``run_metrics`` of its signals; a controller that has
+    none reports the defaults (``CONTROLLER_METRICS``)."""
+    import dataclasses
+
+    result, m = drive("gaydon", "simulation.time_limit=40")
+    tr = result.trace
+    assert m["lateral_error_max_m"] == float(np.abs(tr["ctrl_x"][:, 2]).max()) > 0
+    assert m["switching_norm_max"] == float(np.abs(tr["ctrl_phi"]).max()) > 0
+    xe = tr["ctrl_xe"]
+    assert m["model_error_rms"] == {name: float(np.sqrt(np.mean(np.square(xe[:, i]))))
+                                    for i, name in enumerate(("vy", "rz", "eta_e", "dpsi",
+                                                              "delta"))}
+    assert m["gains_within_bounds"] is True
+    # gains beyond their bounds: the controller's check, on the trace's own speeds
+    rows = result.trace.controller_rows.copy()
+    rows[100, _slice(result.trace, "delta_K")] = 1e3  # one tick far out
+    beyond = compute_metrics(dataclasses.replace(
+        result, trace=dataclasses.replace(result.trace, controller_rows=rows)))
+    assert beyond["gains_within_bounds"] is False
+    _, pursuit = drive("gaydon", 'controller="pure-pursuit"', "simulation.time_limit=20")
+    assert pursuit["lateral_error_max_m"] == 0.0 and pursuit["switching_norm_max"] == 0.0
+    assert pursuit["gains_within_bounds"] is True
+    assert pursuit["model_error_rms"] == dict.fromkeys(("vy", "rz", "eta_e", "dpsi", "delta"),
+                                                       0.0)
+
+
+def _slice(trace, name: str) -> slice:
+    from emrac.interface import record_slices
+
+    return record_slices(trace.shapes)[name]

@@ -44,6 +44,28 @@ class NotANumber(Heading):
 class NoStep:
     def reset(self):
         pass
+
+from emrac.interface import Line, Plot, RecordLayout, Tab
+
+class Declared(Heading):
+    """Heading with its signals declared: their units, one plot of both in a tab of its
+    own, and a metric."""
+    def record_units(self):
+        return {"command": "rad", "gain": "1"}
+    def record_layout(self):
+        return RecordLayout(
+            plots=(Plot("heading/law", "Command and gain", (
+                Line("command", "δf command (rad)", (31, 119, 180)),
+                Line("gain", "gain k", (255, 127, 14)))),),
+            tabs=(Tab("Heading law", ("heading/law",)),))
+    def run_metrics(self, signals, trace):
+        return {"command_max_rad": float(abs(signals["command"]).max()),
+                "lateral_error_max_m": float(abs(trace["cross_track_error"]).max())}
+
+class Misdeclared(Heading):
+    def record_layout(self):
+        return RecordLayout(plots=(Plot("heading/law", "Law", (
+            Line("comand", "δf command", (0, 0, 0)),)),))
 '''
 
 
@@ -71,6 +93,46 @@ def test_a_file_controller_runs_from_the_command_line_and_is_recorded(user_file,
     entities = {c.entity_path for c in RrdReader(rrd).stream()}
     assert {"/controller/Heading/command", "/controller/Heading/gain"} <= entities
     assert not any(e.startswith("/emrac/") for e in entities)  # no empty EMRAC entities
+
+
+def test_a_controller_declares_its_plots_tabs_units_and_metrics(user_file):
+    rrd, metrics, table = user_file / "d.rrd", user_file / "d.json", user_file / "d.parquet"
+    code = main(["run", "--controller", "heading.py:Declared", "--rrd", str(rrd), "--metrics",
+                 str(metrics), "--trace", str(table), "--quiet", *SHORT])
+    m = _metrics(metrics)
+    assert code == 1 and m["status"] == "time_limit"
+    # its own metric, and a documented one it fills; the others keep their values
+    assert 0 < m["command_max_rad"] < 0.2
+    assert m["lateral_error_max_m"] == m["cross_track_max_m"]
+    assert m["switching_norm_max"] == 0.0 and m["gains_within_bounds"] is True
+    chunks: dict[str, list] = {}
+    for chunk in RrdReader(rrd).stream():
+        chunks.setdefault(chunk.entity_path, []).append(chunk)
+    # the plot it declares, in place of one entity per signal
+    assert "/heading/law" in chunks and not any(p.startswith("/controller/") for p in chunks)
+    static = [c for c in chunks["/heading/law"] if c.is_static][0].to_record_batch()
+    assert static.column("SeriesLines:names").to_pylist() == [["δf command (rad)", "gain k"]]
+    values = np.array([row for c in chunks["/heading/law"] if not c.is_static
+                       for row in c.to_record_batch().column("Scalars:scalars").to_pylist()])
+    assert values.shape == (m["ticks"], 2) and np.all(values[:, 1] == 0.5)
+    reader = RrdReader(rrd)
+    tabs = {name for c in reader.stream(store=reader.blueprints()[0])
+            if "ContainerBlueprint:display_name" in c.to_record_batch().schema.names
+            for name in c.to_record_batch().column("ContainerBlueprint:display_name")
+            .to_pylist()[0]}
+    assert "Heading law" in tabs and "Adaptive gains" not in tabs
+    # the units reach the trace table's schema
+    import pyarrow.parquet as pq
+
+    schema = pq.read_schema(table)
+    assert schema.field("ctrl_command").metadata[b"unit"] == b"rad"
+    assert schema.field("ctrl_gain").metadata[b"unit"] == b"1"
+
+
+def test_a_layout_showing_a_signal_it_does_not_record_is_refused(user_file, capsys):
+    assert main(["run", "--controller", "heading.py:Misdeclared", *SHORT]) == 2
+    err = capsys.readouterr().err
+    assert "'comand'" in err and "command, gain" in err and err.count("\n") == 1, err
 
 
 def test_options_reach_the_constructor_and_the_trace(user_file):

@@ -14,6 +14,7 @@ import rerun.blueprint as rrb
 from rerun.chunk import RrdReader
 
 import tracks
+from emrac.recording import layout as emrac_layout
 from sim.experiment.closed_loop import Experiment, run
 from sim.experiment.saving import run_view, write_recording
 from sim.experiment.scenario import load_scenario
@@ -31,6 +32,22 @@ LAYOUT = [
     "/vehicle/tyres/slip_angle", "/vehicle/tyres/slip_ratio",
 ]
 SERIES = [p for p in LAYOUT if not p.startswith("/world")]
+# Every entity of an EMRAC run's recording, as when the recorder spelled EMRAC's layout
+# itself; now EMRAC declares it (``Emrac.record_layout``).
+EMRAC_ENTITIES = sorted([*LAYOUT, "/world", "/world/car/marker",
+                         *(f"/world/car/wheel_{w}/tyre" for w in ("fl", "fr", "rl", "rr"))])
+# Its saved blueprint's tabs and (title, origin) of the views EMRAC's declaration adds.
+EMRAC_TABS = {"States vs reference model", "Path and curvature", "Steering and ‖φN‖",
+              "Cross-track error", "Adaptive gains", "Tyres"}
+EMRAC_VIEWS = {("lateral velocity vy (m/s)", "/emrac/states/vy"),
+               ("yaw rate rz (rad/s)", "/emrac/states/rz"),
+               ("lateral error ηe (m)", "/emrac/states/eta_e"),
+               ("heading error Δψ (rad)", "/emrac/states/dpsi"),
+               ("actuator state δa (rad)", "/emrac/states/delta"), ("‖φN‖", "/emrac/switching"),
+               ("State gains K", "/emrac/gains/state"),
+               ("Reference gain KR", "/emrac/gains/reference"),
+               ("Switching gain KN", "/emrac/gains/switching"),
+               ("Linear share ρ and weight w", "/emrac/gains/linear_weight")}
 
 
 @pytest.fixture(scope="module")
@@ -56,10 +73,60 @@ def _column(chunks, path, name):
     return values
 
 
+def saved_blueprint(path: Path) -> tuple[set[tuple[str, str]], set[str]]:
+    """A recording file's blueprint: its views' (title, origin) and its named containers
+    (the tabs)."""
+    reader = RrdReader(path)
+    views: dict[str, dict[str, str]] = {}
+    tabs: set[str] = set()
+    for chunk in reader.stream(store=reader.blueprints()[0]):
+        batch = chunk.to_record_batch()
+        names = batch.schema.names
+        if "ContainerBlueprint:display_name" in names:
+            tabs.update(batch.column("ContainerBlueprint:display_name").to_pylist()[0])
+        for field, key in (("ViewBlueprint:display_name", "title"),
+                           ("ViewBlueprint:space_origin", "origin")):
+            if field in names:
+                views.setdefault(chunk.entity_path, {})[key] = batch.column(field).to_pylist()[0][0]
+    return {(v["title"], v["origin"]) for v in views.values()}, tabs
+
+
 def test_every_entity_of_the_layout_exists(recorded):
     _, _, chunks = recorded
     missing = [p for p in LAYOUT if p not in chunks]
     assert not missing
+
+
+def test_an_emrac_recording_holds_the_entities_and_tabs_it_always_had(recorded):
+    _, path, chunks = recorded
+    assert sorted(p for p in chunks if not p.startswith("/__")) == EMRAC_ENTITIES
+    views, tabs = saved_blueprint(path)
+    assert tabs == EMRAC_TABS
+    assert views >= EMRAC_VIEWS
+    assert not [v for v in views if v[1].startswith("/controller")]  # no default signals
+
+
+def test_a_pure_pursuit_recording_holds_nothing_of_emrac(tmp_path):
+    result = run(Experiment.build(load_scenario("gaydon", ["simulation.time_limit=3"]),
+                                  controller="pure-pursuit"))
+    path = tmp_path / "pure-pursuit.rrd"
+    write_recording(path, [("gaydon", result)])
+    chunks: dict[str, list] = {}
+    for chunk in RrdReader(path).stream():
+        chunks.setdefault(chunk.entity_path, []).append(chunk)
+    assert not [p for p in chunks if p.startswith("/emrac")]
+    views, tabs = saved_blueprint(path)
+    assert not [v for v in views if v[1].startswith("/emrac")]  # no empty EMRAC views
+    assert tabs == {"Path and curvature", "Steering", "Cross-track error", "Tyres"}
+    # its own signals, one entity each, under a tab of their own, labelled with their units
+    assert ("Controller: pure-pursuit", "/controller/pure-pursuit") in views
+    for signal in ("u", "u_unsaturated"):
+        static = [c for c in chunks[f"/controller/pure-pursuit/{signal}"] if c.is_static]
+        names = static[0].to_record_batch().column("SeriesLines:names").to_pylist()
+        assert names == [[f"{signal} (rad)"]]
+        values = np.array(_column(chunks, f"/controller/pure-pursuit/{signal}",
+                                  "Scalars:scalars"))[:, 0]
+        np.testing.assert_array_equal(values, result.trace[f"ctrl_{signal}"])
 
 
 def test_time_series_have_one_row_per_tick_on_both_timelines(recorded):
@@ -175,7 +242,9 @@ def _views(container):
 def test_time_series_show_the_whole_run_on_load():
     from viz.recorder import blueprint
 
-    views = list(_views(blueprint([""], tracks.gaydon(), tyres=True).root_container))
+    layout = emrac_layout(5)
+    views = list(_views(blueprint([""], tracks.gaydon(), tyres=True,
+                                  layout=layout).root_container))
     assert len(views) == 19  # 5 states, 2 + 2 + 2, 3 gains and the linear weight, 5 tyres
     for view in views:
         ranges = view.properties["VisibleTimeRanges"].ranges.as_arrow_array().to_pylist()
@@ -230,7 +299,8 @@ def test_legends_sit_above_the_data(recorded):
     view_run = run_view(result, "gaydon")
     ranges = series_ranges([view_run], [""])
     views = {v.name: v for v in _views(blueprint([""], tracks.gaydon(), tyres=True,
-                                                  ranges=ranges).root_container)}
+                                                  ranges=ranges,
+                                                  layout=view_run.layout).root_container)}
     for name, origin in (("Steering δf", "/steering"), ("Cross-track error ηxt",
                                                          "/tracking/cross_track_error"),
                          ("lateral error ηe (m)", "/emrac/states/eta_e")):

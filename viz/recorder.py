@@ -4,10 +4,11 @@ Everything is buffered in numpy during the run and sent afterwards with ``send_c
 (one call per entity), so recording never slows the physics loop. Entity layout
 (docs/design.md): ``world/track/{road,verge,markings,centreline,start_line}``, ``world/car``
 (per-tick pose) with ``body`` and four ``wheel_*`` (front wheels steer), ``world/car_path``,
-``emrac/states/<name>`` (reference model red, vehicle blue, error orange),
-``emrac/gains/...`` (with ``linear_weight``: ρ and w), ``emrac/switching``, ``steering``,
-``curvature``, ``speed``, ``tracking/cross_track_error``. Several runs go under
-``cases/<name>/`` of one recording so that they overlay in the comparison panels.
+``steering``, ``curvature``, ``speed``, ``tracking/cross_track_error``, the plugin tyres'
+``vehicle/tyres/...``, and the controller's own signals: the plots and tabs it declares
+(``record_layout``, e.g. EMRAC's ``emrac/states/<name>``), else one entity
+``controller/<name>/<signal>`` each. Several runs go under ``cases/<name>/`` of one
+recording so that they overlay in the comparison panels.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import re
 import time
 import uuid
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +27,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 import tracks
+from emrac.interface import Plot, RecordLayout, Tab
 
 RED, BLUE, ORANGE = (214, 39, 40), (31, 119, 180), (255, 127, 14)
 GREEN, GREY, PURPLE = (44, 160, 44), (127, 127, 127), (148, 103, 189)
@@ -37,9 +39,6 @@ TYRE_SERIES = (("load", "tyre_fz", "normal load Fz (kN)", 1e-3),
                ("longitudinal_force", "tyre_fx", "longitudinal force Fx (kN)", 1e-3),
                ("slip_angle", "tyre_alpha", "slip angle α (deg)", 180.0 / math.pi),
                ("slip_ratio", "tyre_kappa", "slip ratio κ", 1.0))
-STATES = (("vy", "lateral velocity vy (m/s)"), ("rz", "yaw rate rz (rad/s)"),
-          ("eta_e", "lateral error ηe (m)"), ("dpsi", "heading error Δψ (rad)"),
-          ("delta", "actuator state δa (rad)"))
 CASE_COLOURS = [BLUE, RED, GREEN, ORANGE, PURPLE, GREY]
 
 
@@ -47,7 +46,8 @@ CASE_COLOURS = [BLUE, RED, GREEN, ORANGE, PURPLE, GREY]
 class RunView:
     """What the recorder needs of a run: its name, track, trace columns (dict of arrays),
     the car's geometry (the wheel centres' height in the car's frame, whose origin is
-    the CG)."""
+    the CG), and its controller's name, recording layout and signal units (plain data:
+    a view made in a worker process pickles)."""
 
     name: str
     track: tracks.Centreline
@@ -59,6 +59,8 @@ class RunView:
     wheel_radius: float
     wheel_centre_z: float
     controller: str = "emrac"
+    layout: RecordLayout | None = None
+    units: dict[str, str] = field(default_factory=dict)
 
 
 def entity_name(text: str) -> str:
@@ -67,11 +69,19 @@ def entity_name(text: str) -> str:
 
 
 def controller_columns(columns: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """A controller's own record columns (``ctrl_<name>``), unless they are EMRAC's, which
-    go to their own entities."""
-    if "ctrl_x" in columns and "ctrl_xm" in columns:
-        return {}
+    """A controller's own record columns (``ctrl_<name>``), by signal name."""
     return {k[5:]: v for k, v in columns.items() if k.startswith("ctrl_")}
+
+
+def plot_values(columns: dict[str, np.ndarray], plot: Plot) -> np.ndarray:
+    """A declared plot's values: one column per line (a single line's as a vector)."""
+    lines = []
+    for line in plot.lines:
+        values = columns[f"ctrl_{line.signal}"]
+        if line.element is not None:
+            values = values[:, line.element]
+        lines.append(np.abs(values) if line.magnitude else values)
+    return lines[0] if len(lines) == 1 else np.stack(lines, axis=1)
 
 
 def quaternion_xyzw(yaw: np.ndarray, pitch: np.ndarray, roll: np.ndarray) -> np.ndarray:
@@ -141,36 +151,32 @@ Series = tuple[str, np.ndarray, list[str], list]  # (path, values, names, colour
 CAR_MARKER = (255, 60, 200)  # a point that keeps its size on screen: the car at any zoom
 
 
+def _controller_series(run: RunView) -> Iterator[Series]:
+    """The controller's plots as it declares them, or else each signal on its own, under
+    ``controller/<name>/`` (labelled with its unit)."""
+    c = run.columns
+    if run.layout is not None:
+        for plot in run.layout.plots:
+            yield (plot.path, plot_values(c, plot), [line.label for line in plot.lines],
+                   [line.colour for line in plot.lines])
+        return
+    for signal, values in controller_columns(c).items():
+        values = np.asarray(values, dtype=np.float64).reshape(len(c["time"]), -1)
+        unit = run.units.get(signal)
+        label = f"{signal} ({unit})" if unit else signal
+        names = [label] if values.shape[1] == 1 else \
+            [f"{signal}[{i}]" + (f" ({unit})" if unit else "") for i in range(values.shape[1])]
+        yield (f"controller/{entity_name(run.controller)}/{entity_name(signal)}", values,
+               names, [CASE_COLOURS[i % len(CASE_COLOURS)] for i in range(values.shape[1])])
+
+
 def _series(run: RunView, full: bool = True, case_colour=None) -> Iterator[Series]:
     """The run's time series, each once: the logging and the plots' axis ranges both read
     them. ``full`` False keeps what several runs are compared by (steering, ηxt)."""
     c = run.columns
     tag = f" ({run.name})" if case_colour else ""
-    if full and "ctrl_x" in c:  # EMRAC states against the reference model
-        x, xm = c["ctrl_x"], c["ctrl_xm"]
-        for i, (key, label) in enumerate(STATES[: x.shape[1]]):
-            yield (f"emrac/states/{key}",
-                   np.stack([xm[:, i], x[:, i], xm[:, i] - x[:, i]], axis=1),
-                   [f"{label}: reference model", f"{label}: vehicle", f"{label}: error"],
-                   [RED, BLUE, ORANGE])
-        k = c["ctrl_K"]
-        yield ("emrac/gains/state", k, [f"K[{key}]" for key, _ in STATES[: k.shape[1]]],
-               [RED, BLUE, GREEN, ORANGE, PURPLE][: k.shape[1]])
-        yield "emrac/gains/reference", c["ctrl_KR"], ["KR (rad·m)"], [BLUE]
-        yield "emrac/gains/switching", c["ctrl_KN"], ["KN (rad)"], [PURPLE]
-        yield "emrac/switching", np.abs(c["ctrl_phi"]), ["‖φN‖ (rad)"], [PURPLE]
-        if "ctrl_linear_weight" in c:  # how linear the car is, and the adaptation's weight
-            yield ("emrac/gains/linear_weight",
-                   np.stack([c["ctrl_linear_share"], c["ctrl_linear_weight"]], axis=1),
-                   ["ρ: share of the model's ay delivered", "w: adaptation weight"],
-                   [GREY, GREEN])
-    if full:  # any other controller's own signals, one entity each
-        for signal, values in controller_columns(c).items():
-            values = np.asarray(values, dtype=np.float64).reshape(len(c["time"]), -1)
-            names = [signal] if values.shape[1] == 1 else \
-                [f"{signal}[{i}]" for i in range(values.shape[1])]
-            yield (f"controller/{entity_name(run.controller)}/{entity_name(signal)}", values,
-                   names, [CASE_COLOURS[i % len(CASE_COLOURS)] for i in range(values.shape[1])])
+    if full:
+        yield from _controller_series(run)
     faded = tuple(int(0.55 * v + 0.45 * 255) for v in case_colour) if case_colour else None
     yield ("steering", np.stack([c["steer_cmd"], c["steer_applied"]], 1),
            [f"δf commanded (rad){tag}", f"δf applied (rad){tag}"],
@@ -346,12 +352,14 @@ SO_FAR = [rrb.VisibleTimeRange(timeline, start=rrb.TimeRangeBoundary.infinite(),
 def blueprint(bases: list[str], track: tracks.Centreline | None = None,
               tyres: bool = False, controller: str | None = None,
               ranges: dict[str, tuple[float, float]] | None = None,
-              names: list[str] | None = None) -> rrb.Blueprint:
-    """The thesis-like layout: the 3D view beside tabs of states vs reference model
-    (fig. 5.6), path and curvature (5.7, with the tightest corner seen from above),
-    steering and ‖φN‖ (5.8), cross-track error (5.9), the adaptive gains, (plugin tyres)
-    each wheel's load, forces and slips, and (a controller other than EMRAC that records
-    signals, named by ``controller``) its own signals; several runs (``names``) get a
+              names: list[str] | None = None, layout: RecordLayout | None = None
+              ) -> rrb.Blueprint:
+    """The thesis-like layout: the 3D view beside tabs of path and curvature (fig. 5.7,
+    with the tightest corner seen from above), steering (5.8), cross-track error (5.9),
+    the controller's own tabs as its ``layout`` declares them (EMRAC's: states vs
+    reference model, 5.6, ‖φN‖ beside the steering, the adaptive gains), (plugin tyres)
+    each wheel's load, forces and slips, and (a controller without a layout that records
+    signals, named by ``controller``) its signals; several runs (``names``) get a
     comparison tab with every case overlaid and their differences from the first.
     ``ranges`` (``series_ranges``) set each plot's y axis so that its legend sits above
     the data."""
@@ -367,24 +375,35 @@ def blueprint(bases: list[str], track: tracks.Centreline | None = None,
         return rrb.TimeSeriesView(origin=origin, name=name, plot_legend=legend,
                                   time_ranges=WHOLE_RUN, axis_x=WHOLE_AXIS, **extra)
 
-    states = rrb.Grid(*[ts(f"/{b}emrac/states/{k}", label) for k, label in STATES],
-                      name="States vs reference model")
-    tabs = [
-        states,
-        rrb.Vertical(rrb.Spatial3DView(origin=f"/{b}world", name="Tightest corner, from above",
-                                       eye_controls=_corner_eye(track) if track else None,
-                                       time_ranges=SO_FAR),
-                     ts(f"/{b}curvature", "Curvature"), name="Path and curvature"),
-        rrb.Vertical(ts(f"/{b}steering", "Steering δf"),
-                     ts(f"/{b}emrac/switching", "‖φN‖"), name="Steering and ‖φN‖"),
-        rrb.Vertical(ts(f"/{b}tracking/cross_track_error", "Cross-track error ηxt"),
-                     ts(f"/{b}speed", "Speed"), name="Cross-track error"),
-        rrb.Grid(ts(f"/{b}emrac/gains/state", "State gains K"),
-                 ts(f"/{b}emrac/gains/reference", "Reference gain KR"),
-                 ts(f"/{b}emrac/gains/switching", "Switching gain KN"),
-                 ts(f"/{b}emrac/gains/linear_weight", "Linear share ρ and weight w"),
-                 name="Adaptive gains"),
-    ]
+    titles = {plot.path: plot.title for plot in layout.plots} if layout else {}
+
+    def views(tab: Tab) -> list[rrb.TimeSeriesView]:
+        return [ts(f"/{b}{path}", titles.get(path, path)) for path in tab.plots]
+
+    # The runner's tabs (``STANDARD_TABS``): name and views; a declared tab may join one.
+    standard = {
+        "curvature": ("Path and curvature", [
+            rrb.Spatial3DView(origin=f"/{b}world", name="Tightest corner, from above",
+                              eye_controls=_corner_eye(track) if track else None,
+                              time_ranges=SO_FAR),
+            ts(f"/{b}curvature", "Curvature")]),
+        "steering": ("Steering", [ts(f"/{b}steering", "Steering δf")]),
+        "tracking": ("Cross-track error", [ts(f"/{b}tracking/cross_track_error",
+                                              "Cross-track error ηxt"),
+                                           ts(f"/{b}speed", "Speed")]),
+    }
+    declared = layout.tabs if layout else ()
+    for tab in declared:
+        if tab.joins is not None:
+            _, items = standard[tab.joins]
+            standard[tab.joins] = (tab.name, items + views(tab))
+
+    def own(tab: Tab) -> rrb.Container:
+        return (rrb.Grid if tab.grid else rrb.Vertical)(*views(tab), name=tab.name)
+
+    tabs = [own(tab) for tab in declared if tab.first and tab.joins is None]
+    tabs += [rrb.Vertical(*items, name=name) for name, items in standard.values()]
+    tabs += [own(tab) for tab in declared if not tab.first and tab.joins is None]
     if tyres:
         tabs.append(rrb.Grid(*[ts(f"/{b}vehicle/tyres/{key}", label.capitalize())
                                for key, _, label, _ in TYRE_SERIES], name="Tyres"))
@@ -443,10 +462,13 @@ def record_runs(runs: list[RunView], path: Path | None = None, live: bool = Fals
         recording_id = f"{runs[0].name}-{len(runs)}-{time.strftime('%Y%m%dT%H%M%S')}"
     recording_id += f"-{uuid.uuid4().hex[:6]}"  # two runs started in one second differ
     rec = rr.RecordingStream(application_id, recording_id=recording_id)
-    own = runs[0].controller if controller_columns(runs[0].columns) else None
+    first = runs[0]
+    own = first.controller if first.layout is None and controller_columns(first.columns) \
+        else None
     series = run_series(runs)
-    bp = blueprint(bases, runs[0].track, tyres="tyre_fz" in runs[0].columns, controller=own,
-                   ranges=series_ranges(runs, bases, series), names=[r.name for r in runs])
+    bp = blueprint(bases, first.track, tyres="tyre_fz" in first.columns, controller=own,
+                   ranges=series_ranges(runs, bases, series), names=[r.name for r in runs],
+                   layout=first.layout)
     if path is not None:
         rec.save(str(path), default_blueprint=bp)
     if live:

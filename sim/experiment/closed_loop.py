@@ -22,7 +22,7 @@ import numpy as np
 
 import tracks
 from emrac import LookAheadPlanner, Measurement
-from emrac.interface import Controller, record_width
+from emrac.interface import Controller, check_layout, declared_layout, record_width
 from sim.physics.plant import Plant, PlantSettings
 from sim.physics.speed_control import SpeedController
 from sim.physics.tyres import FrictionMap
@@ -105,6 +105,13 @@ class Experiment:
                 raise InputError("controller", f"{controller!r} is not a controller: it lacks "
                                  f"{' and '.join(m + '()' for m in missing)}")
             ctrl, name = controller, controller_label(controller)
+        layout = declared_layout(ctrl)
+        if layout is not None:
+            shapes = ctrl.record_shapes() if hasattr(ctrl, "record_shapes") else {}
+            try:
+                check_layout(layout, shapes)
+            except ValueError as exc:
+                raise InputError("controller", f"{name}'s record_layout: {exc}") from None
         planner = LookAheadPlanner(st.lookahead, vehicle.lr, vehicle.max_curvature)
         return cls(sc, track, profile, plant, ctrl, name, planner, plant.speed_controller(),
                    TrackProjector(track))
@@ -127,7 +134,6 @@ class RunResult:
     sim_time: float
     distance: float
     experiment: Experiment
-    gains_within_bounds: bool = True
     messages: list[str] = field(default_factory=list)  # MuJoCo's warnings
     error: str | None = None  # why a controller_error run ended: the controller and tick
     started: float = 0.0  # when the run started (s since the epoch)
@@ -507,15 +513,11 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
                   "controller": exp.controller_name, "control_period": period}
     if timers is not None:
         timers.update(end.timers, controller=t_ctrl, wall=wall, ticks=end.ticks)
-    within = True
-    if hasattr(controller, "within_bounds_along") and end.ticks:
-        within = controller.within_bounds_along(trace["vx"], trace["ctrl_delta_K"],
-                                                trace["ctrl_delta_KR"], trace["ctrl_KN"])
     error = None
     if end.status == "controller_error":
         error = f"controller {exp.controller_name!r} {failure} at tick {k} " \
             f"(t = {k * period:.2f} s)"
-    return RunResult(trace, end.status, wall, end.ticks * period, end.distance, exp, within,
+    return RunResult(trace, end.status, wall, end.ticks * period, end.distance, exp,
                      end.warnings[:5], error, started)
 
 

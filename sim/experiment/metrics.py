@@ -6,9 +6,11 @@ import math
 
 import numpy as np
 
-from .closed_loop import RunResult
+from emrac.interface import CONTROLLER_METRICS, controller_metrics
 
-STATE_NAMES = ("vy", "rz", "eta_e", "dpsi", "delta")
+from .closed_loop import RunResult
+from .trace import SCALARS
+
 ACCEL_WINDOW = 0.1  # s: lateral acceleration maxima are of its moving average over this
 FAILURES = ("left_road", "spun")  # the statuses that report where the run failed
 
@@ -28,21 +30,15 @@ def _moving_average(a: np.ndarray, n: int) -> np.ndarray:
 
 
 def compute_metrics(result: RunResult) -> dict:
-    """The metrics object of ``run --metrics`` (exactly its documented keys)."""
+    """The metrics object of ``run --metrics``: its documented keys, the controller's
+    (``CONTROLLER_METRICS``) as its ``run_metrics`` gives them, then any of its own."""
     tr = result.trace
     exp = result.experiment
     period = exp.settings.simulation.control_period
     steer = tr["steer_applied"]
     steer_rate = np.diff(steer) / period if len(steer) > 1 else np.zeros(0)
-    model_error = {name: 0.0 for name in STATE_NAMES}
-    lateral_error_max = 0.0
-    switching_max = 0.0
-    if "xe" in tr.controller and tr.ticks:
-        xe = tr["ctrl_xe"]
-        names = STATE_NAMES if xe.shape[1] == 5 else STATE_NAMES[:4]
-        model_error.update({n: _rms(xe[:, i]) for i, n in enumerate(names)})
-        lateral_error_max = _max_abs(tr["ctrl_x"][:, 2])
-        switching_max = _max_abs(tr["ctrl_phi"])
+    own = controller_metrics(exp.controller, {name: tr[f"ctrl_{name}"] for name in tr.shapes},
+                             {name: tr[name] for name in SCALARS})
     wall = result.wall_time
     # ay from qacc is the last physics step's: one-step spikes (a wheel landing, a
     # let-go) are not what the car sustains, so the maximum is of a 0.1 s average.
@@ -63,20 +59,21 @@ def compute_metrics(result: RunResult) -> dict:
         "ticks": tr.ticks,
         "cross_track_rms_m": _rms(tr["cross_track_error"]),
         "cross_track_max_m": _max_abs(tr["cross_track_error"]),
-        "lateral_error_max_m": lateral_error_max,
-        "model_error_rms": model_error,
+        "lateral_error_max_m": own["lateral_error_max_m"],
+        "model_error_rms": own["model_error_rms"],
         "heading_error_rms_rad": _rms(tr["heading_error"]),
         "steer_max_rad": _max_abs(steer),
         "steer_rate_rms_rad_s": _rms(steer_rate),
         "lateral_accel_max_mps2": _max_abs(_moving_average(tr["lateral_accel"], window)),
         "speed_error_rms_mps": _rms(tr["vx"] - tr["speed_des"]),
-        "switching_norm_max": switching_max,
+        "switching_norm_max": own["switching_norm_max"],
         "slip_angle_max_rad": slip_max,
         "wheel_load_min_n": load_min,
-        "gains_within_bounds": result.gains_within_bounds,
+        "gains_within_bounds": own["gains_within_bounds"],
         "failure_time_s": result.sim_time if failed else None,
         "failure_distance_m": result.distance if failed else None,
         "trace_sha256": tr.sha256(),
+        **{key: value for key, value in own.items() if key not in CONTROLLER_METRICS},
     }
 
 

@@ -7,6 +7,8 @@ import re
 import time
 from pathlib import Path
 
+from emrac.interface import declared_layout, declared_units
+
 from .closed_loop import Experiment, RunResult
 from .output import Interrupted, OutputError, atomic_write, write_json, write_table
 
@@ -18,7 +20,8 @@ def run_view(result: RunResult, name: str | None = None):
     g = exp.plant.car.geometry
     return RunView(name or exp.scenario.name, exp.track, result.trace.columns(),
                    g.wheelbase, g.track_width, g.lf, g.lr, g.wheel_radius, g.wheel_centre_z,
-                   controller=exp.controller_name)
+                   controller=exp.controller_name, layout=declared_layout(exp.controller),
+                   units=declared_units(exp.controller))
 
 
 def run_label(exp: Experiment, track: bool = False, controller: bool = False) -> str:
@@ -104,5 +107,4 @@ def write_outputs(metrics_path: Path | None, metrics: dict | list, rrd: Path | N
 
 def controller_units(result: RunResult) -> dict[str, str]:
     """The units of a controller's own columns, from its optional ``record_units()``."""
-    units = getattr(result.experiment.controller, "record_units", None)
-    return {f"ctrl_{k}": v for k, v in units().items()} if callable(units) else {}
+    return {f"ctrl_{k}": v for k, v in declared_units(result.experiment.controller).items()}
