@@ -19,9 +19,11 @@ and, optionally,
 - ``record_units() -> dict[str, str]``: their units, for the trace table's schema and the
   recording's labels;
 - ``record_layout() -> RecordLayout``: how the recording shows them, as plain data
-  (entity paths, signal names, labels, colours): its plots (one entity each) and the
-  tabs that show them. Without one, each signal is an entity ``controller/<name>/<signal>``
-  and the signals share a tab;
+  (entity paths, signal names, labels, colours; this module's ``Line``, ``Plot`` and
+  ``Tab``): its plots (one entity each) and the tabs that show them; a tab may join one
+  of the runner's (``STANDARD_TABS``: EMRAC's ‖φN‖ joins the steering) or come first.
+  Without one, each signal is an entity ``controller/<name>/<signal>`` and the signals
+  share a tab;
 - ``run_metrics(signals, trace) -> dict``: its metrics of a run, from its signals (arrays
   by name, one row per tick) and the trace's columns by name (``vx``, ``time``, …): values
   for the metrics' controller keys (``CONTROLLER_METRICS``) or keys of its own;
