@@ -175,3 +175,11 @@ def test_a_rule_of_the_owner_is_named_at_its_key():
     with pytest.raises(InputError) as err:
         load_scenario("gaydon", ["design.state_weights=[1.0]"])
     assert err.value.location == "design.state_weights"
+
+
+def test_the_spin_side_slip_is_a_key_the_run_uses():
+    # Gaydon's first corner: |β| up to 0.0014 rad in the first 40 s
+    short = {"simulation.time_limit": 40.0}
+    assert sim.run("gaydon", overrides=short).status == "time_limit"
+    tight = sim.run("gaydon", overrides={**short, "simulation.spin_sideslip": 1e-3})
+    assert tight.status == "spun"

@@ -36,10 +36,9 @@ from .trace import SCALARS, Trace
 
 STATUSES = ("finished", "left_road", "spun", "non_finite", "mujoco_warning", "stalled",
             "controller_error", "interrupted", "time_limit")
-# A run has spun once the car points across the path or slides sideways beyond this
-# body side-slip: control is lost, so the run ends there (status "spun").
+# A run has spun once the car points across the path (or slides sideways beyond
+# simulation.spin_sideslip): control is lost, so the run ends there (status "spun").
 SPIN_HEADING = math.pi / 2  # |Δψ| (rad)
-SPIN_SIDESLIP = math.radians(20.0)  # |β| = |atan(vy/vx)| (rad)
 
 
 @dataclass
@@ -222,7 +221,7 @@ def tick_parts(exp: Experiment, meas: Measurement, controller: Controller | None
     verge, last, ds = track.verge, track.size - 1, track.spacing
     preview = speed_ctrl.gains.preview
     stall_speed, stall_time = st.simulation.stall_speed, st.simulation.stall_time
-    spin_slip = math.tan(SPIN_SIDESLIP)
+    spin_slip = math.tan(st.simulation.spin_sideslip)
     uniform_mu = (exp.friction.mu,) * 4 if not exp.friction.patches else None
     half_track, lf, lr = 0.5 * geometry.track_width, geometry.lf, geometry.lr
     # On a road with heights the lateral offset is measured across its surface: the CG's

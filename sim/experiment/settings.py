@@ -15,6 +15,7 @@ message starts with the field it blames.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -67,6 +68,9 @@ class SimulationSettings:
         "range": "[0, 10]"})
     stall_time: float = field(default=3.0, metadata={
         "doc": "see stall_speed", "unit": "s", "range": "(0, 100]"})
+    spin_sideslip: float = field(default=math.radians(20.0), metadata={
+        "doc": "a run has spun once its body side-slip |β| = |atan(vy/vx)| exceeds this",
+        "unit": "rad", "range": "(0, 1.5]"})
 
     def __post_init__(self) -> None:
         dt, period = self.timestep, self.control_period
