@@ -433,10 +433,7 @@ def read_raw(path: Path, chain: tuple[Path, ...] = ()) -> dict:
     parent.pop("name", None)
     parent.pop("description", None)
     _absolute_paths(parent, SCHEMA, resolver(base_path.parent))
-    try:
-        _check_table(str(base_path), "", SCHEMA, parent, fill=False)
-    except InputError as err:  # the base's own error, named as the base
-        raise err from None
+    _check_table(str(base_path), "", SCHEMA, parent, fill=False)  # named as the base
     return _merge(parent, raw, SCHEMA)
 
 
