@@ -120,7 +120,8 @@ class Experiment:
                 check_layout(layout, shapes)
             except ValueError as exc:
                 raise InputError("controller", f"{name}'s record_layout: {exc}") from None
-        planner = LookAheadPlanner(st.lookahead, vehicle.lr, vehicle.max_curvature)
+        planner = LookAheadPlanner(st.lookahead, vehicle.lr, vehicle.max_curvature,
+                                   st.simulation.control_period)
         sensing = not (st.sensors.is_ideal and st.estimator.is_truth)
         estimator = make_estimator(st, plant.car.geometry.wheel_radius) if sensing else None
         return cls(sc, track, profile, plant, ctrl, name, planner, plant.speed_controller(),
@@ -340,12 +341,14 @@ def tick_parts(exp: Experiment, meas: Measurement, controller: Controller | None
     project_near, project_far = projector.project_near, projector.project_far
     offset_near, offset_far = projector.offset_near, projector.offset_far
     lookahead, reference_curvature = planner.distance_ahead_of_cg, planner.curvature
+    along_body, lookahead_point = planner.along_body, planner.point
     speed_step, friction_at = speed_ctrl.step, exp.friction.at
     isfinite, cos, sin = math.isfinite, math.cos, math.sin
     timing, clock = spent is not None, time.perf_counter
 
     x0, y0, heading0 = exp.place_at_start() if start is None else exp.place_at(start)
     speed_ctrl.reset()
+    planner.reset()
     hint = hint_la = projector.nearest_index(x0, y0, heading0)
     laps_done, s_prev, slow_since = 0, s_start, None
     # The tick's state.
@@ -380,9 +383,12 @@ def tick_parts(exp: Experiment, meas: Measurement, controller: Controller | None
         else:
             cross_track, _ = offset_near(px, py, yaw, hint) or offset_far(px, py, yaw, hint)
         xi = lookahead(vx)
-        ax, ay = px + xi * cos_yaw, py + xi * sin_yaw
-        eta_la, hint_la = offset_near(ax, ay, yaw, hint_la) or \
-            offset_far(ax, ay, yaw, hint_la)
+        if along_body:
+            ax, ay, la_yaw = px + xi * cos_yaw, py + xi * sin_yaw, yaw
+        else:  # lookahead.direction: along the CG's or the rear axle's velocity
+            ax, ay, la_yaw = lookahead_point(px, py, yaw, vx, vy, yaw_rate, xi)
+        eta_la, hint_la = offset_near(ax, ay, la_yaw, hint_la) or \
+            offset_far(ax, ay, la_yaw, hint_la)
         if raised:  # the look-ahead offset across the banked surface there too
             eta_la *= secant[hint_la]
         if needs_front:
@@ -483,9 +489,12 @@ def tick_parts(exp: Experiment, meas: Measurement, controller: Controller | None
                 offset_far(ex, ey, eyaw, hint_est)
         cos_e, sin_e = cos(eyaw), sin(eyaw)
         xi = lookahead(evx)
-        ax, ay = ex + xi * cos_e, ey + xi * sin_e
-        eta_la, hint_la = offset_near(ax, ay, eyaw, hint_la) or \
-            offset_far(ax, ay, eyaw, hint_la)
+        if along_body:
+            ax, ay, la_yaw = ex + xi * cos_e, ey + xi * sin_e, eyaw
+        else:
+            ax, ay, la_yaw = lookahead_point(ex, ey, eyaw, evx, evy, er, xi)
+        eta_la, hint_la = offset_near(ax, ay, la_yaw, hint_la) or \
+            offset_far(ax, ay, la_yaw, hint_la)
         if raised:
             eta_la *= secant[hint_la]
         if needs_front:

@@ -86,7 +86,8 @@ def build(sc: Scenario, lc: LaneChange, controller: str, speed: float) -> Experi
     plant = Plant(track, PlantSettings(scene=st.scene))
     ctrl = make_controller(st)
     vehicle = st.nominal_model
-    planner = LookAheadPlanner(st.lookahead, vehicle.lr, vehicle.max_curvature)
+    planner = LookAheadPlanner(st.lookahead, vehicle.lr, vehicle.max_curvature,
+                               st.simulation.control_period)
     g = plant.car.geometry
     speed_ctrl = ReleasedThrottle(g.mass, g.wheel_radius, plant.rolling_torque,
                                   plant.settings.drag_area)
