@@ -74,8 +74,9 @@ def commands() -> dict[str, list[str]]:
                     *extra, "--figure", f"{key}.png", "--json"]
     out["robustness"] = ["robustness", "--json", "--quiet"]
     # the first folder is the run the claims are checked on: the nominal one
+    # --experiments: the claims' experiments, from which "what decides it" is read
     out["report"] = ["report", "--scenario", "gaydon", "--scenario", "gaydon-no-actuator",
-                     "--scenario", "gaydon-slow-actuator", "--out", "report"]
+                     "--scenario", "gaydon-slow-actuator", "--out", "report", "--experiments"]
     out["bench"] = ["bench", "--ticks", "24275", "--repeats", "3", "--tyre", "mf",
                     "--against", "contact", "--json"]
     out["gym"] = ["bench", "--gym", "--ticks", "12000", "--repeats", "3", "--json"]
@@ -159,7 +160,8 @@ RUN_KEYS = ("scenario", "controller", "status", "cross_track_rms_m", "cross_trac
 
 
 def _claims(index: str) -> list[dict]:
-    """The claims table of a report's index.md: claim, measured, verdict."""
+    """The claims table of a report's index.md: claim, measured, verdict and what
+    decides it."""
     text = index[index.index("## The thesis's claims"):]
     text = text[:text.index("\n## ", 1)]
     rows = []
@@ -168,7 +170,7 @@ def _claims(index: str) -> list[dict]:
             continue
         cells = [c.strip().replace("\\|", "|")
                  for c in line.strip("|").replace("\\|", "\0").split("|")]
-        rows.append(dict(zip(("claim", "measured", "verdict"),
+        rows.append(dict(zip(("claim", "measured", "verdict", "decides"),
                              (c.replace("\0", "|") for c in cells), strict=True)))
     return rows
 
@@ -506,7 +508,11 @@ def _section_thesis(r: dict) -> list[str]:
     rows = [[f"`{n}`", _f(cases[n]["cross_track_rms_m"], 4, "m"),
              _f(cases[n]["lateral_error_max_m"], 4, "m"), _f(cases[n]["steer_max_rad"], 4, "rad")]
             for n in ROBUSTNESS_CASES if n in cases]
-    claims = [[c["claim"], c["measured"].replace("|", "\\|"), c["verdict"]]
+    # what decides each claim: from the claims' experiments (`report --experiments`);
+    # figures measured before that column existed render without it
+    decided = all("decides" in c for c in r["claims"])
+    claims = [[c["claim"], c["measured"].replace("|", "\\|"), c["verdict"],
+               *([c["decides"].replace("|", "\\|")] if decided else [])]
               for c in r["claims"]]
     return [f"`{r['commands']['robustness']}`: the three actuator cases; the largest",
             "steering difference from the nominal run is "
@@ -515,7 +521,8 @@ def _section_thesis(r: dict) -> list[str]:
             f"`{r['commands']['report']}`, on the folders `robustness` wrote: the claims",
             "of the thesis's §5.4 on `gaydon` (what they mean and what they show:",
             "[emrac.md](emrac.md#what-the-thesis-reports-and-what-the-testbed-measures)).", "",
-            *_table(["claim", "measured", ""], claims), ""]
+            *_table(["claim", "measured", "", *(["what decides it"] if decided else [])],
+                    claims), ""]
 
 
 SENSOR_CASES = (("gaydon", "ideal"), ("gaydon-sensors", "automotive"),

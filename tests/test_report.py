@@ -68,12 +68,14 @@ def test_report_writes_the_five_figures_and_the_index(robustness_runs, capsys):
     phi_max = float(np.abs(trace.column("ctrl_phi").to_numpy()).max())
     rows = {line.split(" | ")[0].lstrip("| "): line for line in index.splitlines()
             if line.startswith("| ")}
+    # the fourth cell, what decides it, needs the claims' experiments (not made here)
+    decides = " needs the claims' experiments: `emrac-sim report --experiments` |"
     assert rows["ηe stays below 0.1 m"] == \
         f"| ηe stays below 0.1 m | max \\|ηe\\| {eta_max:.4f} m | " \
-        f"{'holds' if eta_max < 0.1 else 'does not hold'} |"
+        f"{'holds' if eta_max < 0.1 else 'does not hold'} |" + decides
     assert rows["‖φN‖ stays ≤ 0.02"] == \
         f"| ‖φN‖ stays ≤ 0.02 | max ‖φN‖ {phi_max:.4f} rad | " \
-        f"{'holds' if phi_max <= 0.02 else 'does not hold'} |"
+        f"{'holds' if phi_max <= 0.02 else 'does not hold'} |" + decides
 
 
 def test_report_of_one_run_says_what_is_missing(robustness_runs):

@@ -215,6 +215,18 @@ def cmd_report(args) -> int:
     if not folders:
         raise InputError("report", "give run folders (e.g. runs/gaydon) or --scenario NAME")
     out = args.out or Path("runs") / "reports" / folders[0].name
+    if args.experiments:
+        from sim.studies.claims import EXPERIMENTS_FOLDER, run_experiments
+        from sim.studies.report import SavedRun
+
+        for folder in folders:  # refuse a missing run before two minutes of experiments
+            SavedRun.load(folder)
+        try:
+            run_experiments(EXPERIMENTS_FOLDER, progress=lambda text: print(
+                f"emrac-sim: {text}", file=sys.stderr, flush=True))
+        except KeyboardInterrupt:
+            raise Interrupted("interrupted while running the claims' experiments; the "
+                              f"finished ones are kept in {EXPERIMENTS_FOLDER}") from None
     try:
         written = report(folders, out)
     except KeyboardInterrupt:  # each figure is whole or absent (atomic writes)

@@ -14,6 +14,7 @@ from sim.experiment.metrics import SUMMARY_COLUMNS
 from sim.experiment.output import atomic_write
 from tracks import InputError
 
+from .claims import EXPERIMENTS, EXPERIMENTS_FOLDER, explain, read_experiments
 from .reproduction import ROBUSTNESS_CASES, claims
 
 RED, BLUE, ORANGE, GREY, GREEN = "#d62728", "#1f77b4", "#ff7f0e", "#7f7f7f", "#2ca02c"
@@ -239,10 +240,14 @@ METRIC_ROWS = tuple(c for c in SUMMARY_COLUMNS if c[0] not in ("scenario", "trac
                                                        "real_time_factor"))
 
 
-def report(folders: list[Path], out: Path) -> list[Path]:
+def report(folders: list[Path], out: Path,
+           experiments: Path = EXPERIMENTS_FOLDER) -> list[Path]:
     """Write the figures and ``index.md`` for these run folders into ``out``; the first
-    folder is the run the single-run figures show. Returns the files written."""
+    folder is the run the single-run figures show. The claims' "what decides it" comes
+    from the claims' experiments under ``experiments`` (``sim.studies.claims``) where all
+    of them are there. Returns the files written."""
     runs = [SavedRun.load(f) for f in folders]  # every folder checked before drawing
+    explained = read_experiments(experiments)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -265,9 +270,10 @@ def report(folders: list[Path], out: Path) -> list[Path]:
         figure_5_9({n: by_name[n] for n in ROBUSTNESS_CASES},
                    target("fig5_9_actuator_cases.png"))
     cases = {n: by_name[n].columns for n in ROBUSTNESS_CASES} if have_cases else None
-    table = claims(main.columns, main.period, cases)
+    table = explain(claims(main.columns, main.period, cases), explained, cases)
     index = out / "index.md"
-    text = _index(runs, main, [p.name for p in written], table, have_cases)
+    text = _index(runs, main, [p.name for p in written], table, have_cases,
+                  explained, experiments)
     atomic_write(index, lambda tmp: tmp.write_text(text, encoding="utf-8"))
     written.append(index)
     return written
@@ -277,7 +283,8 @@ def markdown_cell(text: str) -> str:
     return text.replace("|", "\\|")
 
 
-def _index(runs: list[SavedRun], main: SavedRun, figures: list[str], table, have_cases) -> str:
+def _index(runs: list[SavedRun], main: SavedRun, figures: list[str], table, have_cases,
+           explained=None, experiments: Path = EXPERIMENTS_FOLDER) -> str:
     lines = [f"# Report: {main.name} ({main.metrics.get('track', '?')}, "
              f"{main.metrics.get('controller', '?')})", "",
              "Made by `emrac-sim report` from the saved runs " +
@@ -289,8 +296,24 @@ def _index(runs: list[SavedRun], main: SavedRun, figures: list[str], table, have
                  for r in runs]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     lines += ["", f"## The thesis's claims (§5.4) on {main.name}", "",
-              "| claim | measured | |", "| --- | --- | --- |"]
-    lines += [f"| {c.claim} | {markdown_cell(c.measured)} | {c.mark} |" for c in table]
+              "| claim | measured | | what decides it |", "| --- | --- | --- | --- |"]
+    lines += [f"| {c.claim} | {markdown_cell(c.measured)} | {c.mark} | "
+              f"{markdown_cell(c.decides)} |" for c in table]
+    lines += ["", "## The claims' experiments", ""]
+    if explained is None:
+        lines += [f"(Not in `{experiments}`: `emrac-sim report --experiments` runs them.)"]
+    else:
+        lines += [f"Each changes one thing against `gaydon` (EMRAC, Magic Formula tyres), read "
+                  f"from `{experiments}/NAME/`; the \"what decides it\" column is from these.",
+                  "", "| run | what it changes | status | ηxt RMS m | ηe max m |",
+                  "| --- | --- | --- | --- | --- |"]
+        for spec in EXPERIMENTS:
+            r = explained[spec.name]
+            xt = np.asarray(r.columns["cross_track_error"])
+            eta = r.columns.get("ctrl_x_2")
+            lines.append(f"| `{spec.name}` | {spec.changes} | {r.status} | "
+                         f"{float(np.sqrt(np.mean(xt * xt))):.4f} | "
+                         + ("–" if eta is None else f"{float(np.max(np.abs(eta))):.4f}") + " |")
     lines += ["", "## Figures", ""]
     titles = {"fig5_3": "Desired curvature and speed (fig. 5.3)",
               "fig5_6": "States against the reference model (fig. 5.6)",

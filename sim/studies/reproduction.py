@@ -44,11 +44,13 @@ class Corner:
 class Claim:
     """One claim of the thesis, what the run shows (``measured``, in words and figures)
     and whether it holds; ``holds`` is None where the run cannot say (no EMRAC states, or
-    fewer than the three actuator cases)."""
+    fewer than the three actuator cases). ``decides`` says what decides it, measured by
+    the claims' experiments (empty until ``sim.studies.claims.explain`` fills it)."""
 
     claim: str
     measured: str
     holds: bool | None
+    decides: str = ""  # what decides it, from the claims' experiments (sim.studies.claims)
 
     @property
     def mark(self) -> str:
@@ -174,3 +176,75 @@ def _robustness(cases: dict[str, dict[str, np.ndarray]] | None) -> Claim:
                        f"({100 * share['steer_applied']:.1f} % of its peak), ηxt "
                        f"{worst['cross_track_error']:.4f} m "
                        f"({100 * share['cross_track_error']:.1f} %)", holds)
+
+
+# -- the figures the claims' experiments compare (sim.studies.claims) ----------------------
+
+def eta_peaks(columns: dict[str, np.ndarray], period: float) -> list[float]:
+    """max |ηe| in each corner (m); empty without EMRAC states."""
+    if "ctrl_x_2" not in columns:
+        return []
+    eta = np.asarray(columns["ctrl_x_2"])
+    return [_max_abs(eta[c.ticks]) for c in corners(columns, period)]
+
+
+def falls(values: list[float]) -> bool:
+    """Whether a per-corner sequence falls (never rises) corner to corner."""
+    return bool(values) and all(b <= a for a, b in zip(values, values[1:], strict=False))
+
+
+def peak_ratios(adaptive: dict[str, np.ndarray], fixed: dict[str, np.ndarray],
+                period: float) -> list[float]:
+    """Per corner, the adaptive run's ηe peak over the fixed-gain run's on the same plant
+    and path: each corner's severity (its curvature, speed and the plant's answer to
+    them) is in both and cancels, so what is left is what adaptation did. Empty when
+    either run lacks EMRAC states or they do not pass the same corners."""
+    a, b = eta_peaks(adaptive, period), eta_peaks(fixed, period)
+    if not a or len(a) != len(b):
+        return []
+    return [x / y if y > 0 else float("nan") for x, y in zip(a, b, strict=True)]
+
+
+def model_error_rms(columns: dict[str, np.ndarray], period: float) -> list[float]:
+    """RMS of ηe − ηe,m in each corner (m); empty without the reference model."""
+    if "ctrl_xe_2" not in columns:
+        return []
+    error = np.asarray(columns["ctrl_xe_2"])
+    return [_rms(error[c.ticks]) for c in corners(columns, period)]
+
+
+def right_corner_sides(columns: dict[str, np.ndarray], period: float
+                       ) -> list[tuple[float, float]]:
+    """Mean ηxt (m) over the entry and the exit third of each right-hand corner: > 0 at
+    the entry and < 0 at the exit is cutting it, both < 0 running wide."""
+    xt = np.asarray(columns["cross_track_error"])
+    out = []
+    for c in corners(columns, period):
+        if c.direction < 0:
+            entry, leave = c.thirds()
+            out.append((float(np.mean(xt[entry])), float(np.mean(xt[leave]))))
+    return out
+
+
+def cuts_corners(sides: list[tuple[float, float]]) -> bool:
+    return bool(sides) and all(a > 0 > b for a, b in sides)
+
+
+def middle_half(c: Corner) -> slice:
+    quarter = (c.stop - c.start) // 4
+    return slice(c.start + quarter, c.stop - quarter)
+
+
+def rear_slip_lead(columns: dict[str, np.ndarray], period: float, lr: float,
+                   lookahead_distance) -> list[tuple[float, float]]:
+    """Per corner, over its middle half: the mean of |αr|·dla, how far the rear slip
+    angle αr = atan((vy − lr·rz)/vx) turns a look-ahead point on the body axis inside the
+    path point the rear axle's arc needs (m), and the mean |ηxt| (m). ``lookahead_distance``
+    maps vx (an array, m/s) to dla (m): the run's planner."""
+    vx = np.asarray(columns["vx"])
+    slip = np.arctan((np.asarray(columns["vy"]) - lr * np.asarray(columns["yaw_rate"])) /
+                     np.maximum(np.abs(vx), 1e-9))
+    lead = np.abs(slip) * lookahead_distance(vx)
+    xt = np.abs(np.asarray(columns["cross_track_error"]))
+    return [(float(np.mean(lead[middle_half(c)])), float(np.mean(xt[middle_half(c)])))
+            for c in corners(columns, period)]
