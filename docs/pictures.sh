@@ -8,7 +8,7 @@ sim=.venv/bin/emrac-sim
 $sim robustness --quiet                 # runs/<case>/ for the three actuator cases
 $sim run --quiet                        # runs/gaydon/ again, with its recording
 $sim report --scenario gaydon --scenario gaydon-no-actuator --scenario gaydon-slow-actuator \
-    --out docs/report
+    --out docs/report --experiments
 xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/rerun runs/gaydon/run.rrd \
     --window-size 1600x1000 --screenshot-to runs/viewer.png
 .venv/bin/python - <<'PY'

@@ -520,7 +520,11 @@ def _section_thesis(r: dict) -> list[str]:
             *_table(["case", "ηxt RMS", "ηe max", "δf max"], rows), "",
             f"`{r['commands']['report']}`, on the folders `robustness` wrote: the claims",
             "of the thesis's §5.4 on `gaydon` (what they mean and what they show:",
-            "[emrac.md](emrac.md#what-the-thesis-reports-and-what-the-testbed-measures)).", "",
+            "[emrac.md](emrac.md#what-the-thesis-reports-and-what-the-testbed-measures))" +
+            ("; what decides each, from the claims' experiments that `--experiments` runs:"
+             if decided else "."),
+            *(["[emrac.md](emrac.md#what-decides-each-claim-the-claims-experiments)."]
+              if decided else []), "",
             *_table(["claim", "measured", "", *(["what decides it"] if decided else [])],
                     claims), ""]
 

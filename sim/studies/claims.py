@@ -248,7 +248,7 @@ def decisions(runs: dict[str, ExperimentRun],
     first = bool(errors) and errors[0] == max(errors) and errors[-1] < errors[0]
     out["the model errors are largest in the first corner, then shrink"] = (
         "the corners, not learning: without adaptation ηe − ηe,m RMS per corner "
-        f"{_seq(errors, 5)} m ({'the same order' if first else 'not first largest'}); "
+        f"{_seq(errors, 5)} m ({'it holds without adaptation too' if first else 'not so'}); "
         f"with the {mass}, EMRAC {_seq(model_error_rms(heavy.columns, period), 5)}, "
         f"without {_seq(model_error_rms(heavy_lqr.columns, period), 5)} m")
 
