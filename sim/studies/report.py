@@ -235,6 +235,64 @@ def figure_5_9(cases: dict[str, SavedRun], path: Path) -> None:
     _save(fig, path)
 
 
+def figure_claims(runs: dict, path: Path) -> None:
+    """What decides the two unheld claims, from the claims' experiments: (a) EMRAC's ηe
+    peak over LQR's per corner, with nothing and with something to adapt to; (b) per
+    corner, how far the rear slip puts the body-axis look-ahead point inside the path
+    (|αr|·dla) against the mean |ηxt|, on the shipped tyres and on tyres twice as stiff;
+    (c) ηxt along the track with the look-ahead point on the body axis and along the rear
+    axle's and the CG's velocity."""
+    from .claims import HEAVY_MODEL, STIFF_TYRES
+    from .reproduction import corners, peak_ratios, rear_slip_lead
+
+    fig, ax = _figure(1, 3, height=3.6, width=15.0)
+    a, b, c = ax[0]
+    base = runs["gaydon"]
+    for offset, (label, adaptive, fixed, colour) in enumerate((
+            ("shipped model", "gaydon", "lqr", GREY),
+            (f"model mass ×{HEAVY_MODEL:g}", "heavy-model", "heavy-model-lqr", BLUE))):
+        ratios = peak_ratios(runs[adaptive].columns, runs[fixed].columns, base.period)
+        x = np.arange(1, len(ratios) + 1) + 0.2 * (2 * offset - 1)
+        a.bar(x, ratios, width=0.4, color=colour, label=label)
+    a.axhline(1.0, color="black", lw=0.6)
+    a.set_xlabel("corner")
+    a.set_ylabel("EMRAC's ηe peak / LQR's")
+    a.set_title("(a) what adaptation does, corner to corner", fontsize=9)
+    a.set_ylim(0.0, 1.2)
+    a.legend(fontsize=7, frameon=False, loc="upper right", ncols=2)
+    for offset, (label, name, colour) in enumerate((
+            ("shipped tyres", "lqr", BLUE), (f"tyres ×{STIFF_TYRES:g} stiff", "stiff-tyres-lqr",
+                                             ORANGE))):
+        r = runs[name]
+        lead = rear_slip_lead(r.columns, r.period, r.lr, r.lookahead_distance)
+        x = np.arange(1, len(lead) + 1) + 0.2 * (2 * offset - 1)
+        b.bar(x, [v for v, _ in lead], width=0.4, color=colour, alpha=0.5,
+              label=f"|αr|·dla, {label}")
+        b.plot(x, [v for _, v in lead], "o", color=colour, label=f"|ηxt|, {label}")
+    b.set_xlabel("corner (its middle half; LQR)")
+    b.set_ylabel("m")
+    b.set_title("(b) the rear slip's offset and the wide running", fontsize=9)
+    b.legend(fontsize=7, frameon=False)
+    for axis in (a, b):
+        axis.set_xticks(range(1, len(corners(base.columns, base.period)) + 1))
+    for name, label, colour in (("gaydon", "body axis", BLUE),
+                                ("rear-axle", "rear axle's velocity", GREEN),
+                                ("velocity", "CG's velocity", RED)):
+        col = runs[name].columns
+        c.plot(col["s"], col["cross_track_error"], color=colour, lw=0.8, label=label)
+    for corner in corners(base.columns, base.period):
+        if corner.direction < 0:
+            s0, s1 = base.columns["s"][corner.start], base.columns["s"][corner.stop - 1]
+            c.axvspan(s0, s1, color=GREY, alpha=0.15, lw=0)
+    c.axhline(0.0, color="black", lw=0.6)
+    c.set_xlabel("s (m); right-hand corners shaded")
+    c.set_ylabel("ηxt (m; > 0 inside a right-hand corner)")
+    c.set_title("(c) the look-ahead point's line", fontsize=9)
+    c.legend(fontsize=7, frameon=False, loc="lower left")
+    fig.suptitle("what decides the two unheld claims (the claims' experiments)")
+    _save(fig, path)
+
+
 # the summary table's metric columns (the run's names and speed go elsewhere)
 METRIC_ROWS = tuple(c for c in SUMMARY_COLUMNS if c[0] not in ("scenario", "track", "controller",
                                                        "real_time_factor"))
@@ -270,6 +328,8 @@ def report(folders: list[Path], out: Path,
         figure_5_9({n: by_name[n] for n in ROBUSTNESS_CASES},
                    target("fig5_9_actuator_cases.png"))
     cases = {n: by_name[n].columns for n in ROBUSTNESS_CASES} if have_cases else None
+    if explained is not None:
+        figure_claims(explained, target("claims_experiments.png"))
     table = explain(claims(main.columns, main.period, cases), explained, cases)
     index = out / "index.md"
     text = _index(runs, main, [p.name for p in written], table, have_cases,
@@ -319,9 +379,11 @@ def _index(runs: list[SavedRun], main: SavedRun, figures: list[str], table, have
               "fig5_6": "States against the reference model (fig. 5.6)",
               "fig5_7": "Path and curvature (fig. 5.7)",
               "fig5_8": "Steering and switching action (fig. 5.8)",
-              "fig5_9": "The three actuator cases (fig. 5.9)"}
+              "fig5_9": "The three actuator cases (fig. 5.9)",
+              "claims": "What decides the two unheld claims (the claims' experiments)"}
     for name in figures:
-        lines += [f"### {titles[name[:6]]}", "", f"![{titles[name[:6]]}]({name})", ""]
+        title = titles[name.split("_")[0] if name.startswith("claims") else name[:6]]
+        lines += [f"### {title}", "", f"![{title}]({name})", ""]
     if "fig5_6_states.png" not in figures:
         lines += ["(No fig. 5.6: this controller has no reference model.)", ""]
     if not have_cases:
