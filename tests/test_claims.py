@@ -239,3 +239,40 @@ def test_every_claim_gets_what_decides_it():
     assert len(table) == 7 and all(row.decides for row in table)
     missing = explain([Claim("x", "y", True)], None)
     assert "emrac-sim report --experiments" in missing[0].decides
+
+
+@pytest.mark.slow
+def test_report_experiments_runs_them_and_fills_every_cell(tmp_path, monkeypatch):
+    """`report --experiments` end to end (ten runs of gaydon, a few minutes): every claim
+    gets its cell, the figures in them are the saved traces' own, and the rear-axle
+    look-ahead removes the wide running the body axis shows."""
+    import pyarrow.parquet as pq
+
+    from sim.frontends.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", "--quiet", "--no-record"]) == 0
+    assert main(["report", "--scenario", "gaydon", "--out", "rep", "--experiments"]) == 0
+    index = (tmp_path / "rep" / "index.md").read_text()
+    table = index[index.index("## The thesis's claims"):index.index("## The claims' exp")]
+    rows = [line for line in table.splitlines() if line.startswith("| ") and
+            not line.startswith(("| claim", "| ---"))]
+    assert len(rows) == 7
+    decides = [row.rstrip().removesuffix("|").rsplit(" | ", 1)[1].strip() for row in rows]
+    assert all(cell and "needs the claims'" not in cell for cell in decides)
+    assert (tmp_path / "rep" / "claims_experiments.png").stat().st_size > 30_000
+
+    def columns(name):
+        t = pq.read_table(tmp_path / "runs" / "claims" / name / "trace.parquet")
+        return {k: t.column(k).to_numpy() for k in t.column_names}
+
+    ratios = [a / b for a, b in zip(
+        [np.abs(columns("heavy-model")["ctrl_x_2"][c.ticks]).max()
+         for c in corners(columns("heavy-model"), 0.01)],
+        [np.abs(columns("heavy-model-lqr")["ctrl_x_2"][c.ticks]).max()
+         for c in corners(columns("heavy-model-lqr"), 0.01)], strict=True)]
+    assert ", ".join(f"{r:.3f}" for r in ratios) + " with the mass ×1.5" in index
+    body = right_corner_sides(columns("gaydon"), 0.01)
+    along = right_corner_sides(columns("rear-axle"), 0.01)
+    assert all(a < -0.02 and b < -0.02 for a, b in body)  # wide, entry and exit
+    assert all(a > 0 for a, _ in along)  # in at every right-hand corner's entry
