@@ -91,6 +91,11 @@ def commands() -> dict[str, list[str]]:
     out["drift"] = ["compare", "--scenarios", "beyond-noise", "--controllers", "emrac",
                     "--set", "adaptation.leakage=0", "--set", "adaptation.switching_rate=0",
                     "--json"]
+    # the look-ahead point along the rear axle's velocity on every shipped scenario
+    # (docs/emrac.md: what decides the corner-cutting claim; the default stays body)
+    out["rear_axle"] = ["compare", "--scenarios", ",".join(shipped_scenarios()),
+                        "--controllers", "emrac", "--set", 'lookahead.direction="rear-axle"',
+                        "--json", "--quiet"]
     return out
 
 
@@ -219,6 +224,7 @@ def measure() -> dict:
         "world": _world(data),
         "bench_sensors": data["bench_sensors"],
         "drift": [{k: row.get(k) for k in RUN_KEYS} for row in data["drift"]["rows"]],
+        "rear_axle": [{k: row.get(k) for k in RUN_KEYS} for row in data["rear_axle"]["rows"]],
     }
 
 
@@ -529,6 +535,34 @@ def _section_thesis(r: dict) -> list[str]:
                     claims), ""]
 
 
+def _section_rear_axle(r: dict) -> list[str]:
+    """EMRAC with the look-ahead point along the rear axle's velocity, against the default
+    (the body axis, the compare rows), on every shipped scenario."""
+    runs = _runs(r)
+
+    def cell(x: dict) -> str:
+        return _f(x["cross_track_rms_m"], 4, "m") if x["status"] == "finished" else \
+            _outcome(x)
+
+    rows, better = [], 0
+    for x in r["rear_axle"]:
+        body = runs.get((x["scenario"], "emrac"))
+        if body is None:
+            continue
+        wins = x["status"] == "finished" and (body["status"] != "finished" or
+                                              x["cross_track_rms_m"] < body["cross_track_rms_m"])
+        better += wins
+        ratio = x["cross_track_rms_m"] / body["cross_track_rms_m"] \
+            if "finished" == x["status"] == body["status"] else None
+        rows.append([f"`{x['scenario']}`", cell(body), cell(x),
+                     "–" if ratio is None else f"{ratio:.3f}"])
+    return [f"`{r['commands']['rear_axle']}`: EMRAC's ηxt RMS with the look-ahead point",
+            "along the rear axle's velocity, against the default body axis (the compare rows",
+            f"above); better on {better} of {len(rows)} shipped scenarios, so the default stays",
+            "the body axis ([emrac.md](emrac.md#what-decides-each-claim-the-claims-experiments)):",
+            "", *_table(["scenario", "body axis", "rear axle's velocity", "ratio"], rows), ""]
+
+
 SENSOR_CASES = (("gaydon", "ideal"), ("gaydon-sensors", "automotive"),
                 ("gaydon-gnss", "degraded"))
 
@@ -745,6 +779,8 @@ def render(r: dict) -> str:
              *(["## The ISO 3888-2 lane change", "", *_section_lane_change(r)]
                if "lane_change" in r else []),
              "## The thesis's experiment (§5.4)", "", *_section_thesis(r),
+             *(["### The look-ahead point along the rear axle's velocity", "",
+                *_section_rear_axle(r)] if "rear_axle" in r else []),
              *(["## The world pushes back: wind, rough roads, a loaded car", "",
                 *_section_world(r)] if "world" in r else []),
              "## Sensors and the estimator", "", *_section_sensors(r),
