@@ -51,6 +51,7 @@ from .reproduction import (
     rear_slip_lead,
     right_corner_sides,
 )
+from .saved import SavedRun
 
 EXPERIMENTS_FOLDER = Path("runs") / "claims"
 NOMINAL_MASS = 1600.0  # kg: the car, and the shipped model's mass
@@ -158,8 +159,6 @@ def run_experiments(root: Path = EXPERIMENTS_FOLDER,
 
 def read_experiments(root: Path = EXPERIMENTS_FOLDER) -> dict[str, ExperimentRun] | None:
     """The experiments' runs under ``root``, by name; None unless all of them are there."""
-    from .report import SavedRun
-
     if not all((root / s.name / "trace.parquet").is_file() for s in EXPERIMENTS):
         return None
     out = {}

@@ -4,8 +4,6 @@ from saved runs. It reads run folders (``metrics.json`` and ``trace.parquet``, a
 
 from __future__ import annotations
 
-import json
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +14,7 @@ from tracks import InputError
 
 from .claims import EXPERIMENTS, EXPERIMENTS_FOLDER, explain, read_experiments
 from .reproduction import ROBUSTNESS_CASES, claims
+from .saved import SavedRun
 
 RED, BLUE, ORANGE, GREY, GREEN = "#d62728", "#1f77b4", "#ff7f0e", "#7f7f7f", "#2ca02c"
 CASE_COLOURS = {"gaydon-no-actuator": GREEN, "gaydon": BLUE, "gaydon-slow-actuator": RED}
@@ -23,43 +22,6 @@ OFFSET_MAGNIFICATION = 50.0  # the path inset's lateral offsets, magnified
 STATES = (("vy", "lateral velocity vy (m/s)"), ("rz", "yaw rate rz (rad/s)"),
           ("eta_e", "lateral error ηe (m)"), ("dpsi", "heading error Δψ (rad)"),
           ("delta", "actuator state δa (rad)"))
-
-
-@dataclass
-class SavedRun:
-    """A run folder read back: its metrics, trace columns and control period (s)."""
-
-    folder: Path
-    metrics: dict
-    columns: dict[str, np.ndarray]
-    period: float
-
-    @property
-    def name(self) -> str:
-        return self.metrics["scenario"]
-
-    @classmethod
-    def load(cls, folder: Path) -> SavedRun:
-        folder = Path(folder)
-        metrics_path, trace_path = folder / "metrics.json", folder / "trace.parquet"
-        if not folder.is_dir():
-            raise InputError(folder, "no such run folder")
-        if not metrics_path.is_file() or not trace_path.is_file():
-            raise InputError(folder, "no run here: a run folder holds metrics.json and "
-                             "trace.parquet (`emrac-sim run` writes them)")
-        try:
-            metrics = json.loads(metrics_path.read_text(encoding="utf-8"))
-            import pyarrow.parquet as pq
-
-            table = pq.read_table(trace_path)
-        except (OSError, ValueError) as exc:
-            raise InputError(folder, f"cannot read the run ({exc})") from None
-        meta = table.schema.metadata or {}
-        period = float(meta.get(b"control_period", b"0.01"))
-        columns = {name: table.column(name).to_numpy() for name in table.column_names}
-        if "time" not in columns or not isinstance(metrics, dict) or "scenario" not in metrics:
-            raise InputError(folder, "not a run's outputs (no time column or scenario)")
-        return cls(folder, metrics, columns, period)
 
 
 def _figure(rows: int, cols: int = 1, height: float = 2.2, width: float = 10.0):
