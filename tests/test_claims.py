@@ -237,6 +237,9 @@ def test_every_claim_gets_what_decides_it():
     cases = {"gaydon-no-actuator": c, "gaydon": c, "gaydon-slow-actuator": c}
     table = explain(claims(c, 0.01, cases), _experiments([0.73, 0.58, 0.60, 0.41]), cases)
     assert len(table) == 7 and all(row.decides for row in table)
+    robust = explain(claims(c, 0.01), _experiments([0.73, 0.58, 0.60, 0.41]))[5]
+    assert robust.claim.startswith("the three actuator cases")
+    assert "emrac-sim robustness" in robust.decides  # without their runs: how to make them
     missing = explain([Claim("x", "y", True)], None)
     assert "emrac-sim report --experiments" in missing[0].decides
 

@@ -260,12 +260,15 @@ def decisions(runs: dict[str, ExperimentRun],
         f"the look-ahead's smooth κref, not adaptation: {_smooth_share(lqr):.3f} % above "
         f"2 Hz without adaptation, {_smooth_share(heavy):.3f} % with the {mass}")
 
+    robust = "the three actuator cases give virtually identical ηxt and δf"
     if cases:
         eta = [float(np.max(np.abs(c["ctrl_x_2"]))) for c in cases.values()
                if "ctrl_x_2" in c]
-        out["the three actuator cases give virtually identical ηxt and δf"] = (
+        out[robust] = (
             "the look-ahead geometry sets ηxt and κref; the delay reaches only the inner "
             f"loop: max |ηe| {_seq(eta, 4)} m across {', '.join(cases)}")
+    else:
+        out[robust] = "needs the three actuator cases' runs too (`emrac-sim robustness`)"
 
     lead = rear_slip_lead(base.columns, period, base.lr, base.lookahead_distance)
     option, velocity, stiff = runs["rear-axle"], runs["velocity"], runs["stiff-tyres-lqr"]
