@@ -101,8 +101,8 @@ def _parser() -> argparse.ArgumentParser:
                     help="the run folder runs/NAME (repeatable)")
     rp.add_argument("--out", type=Path, help="where to write (default runs/reports/<first run>)")
     rp.add_argument("--experiments", action="store_true",
-                    help="first run the claims' experiments into runs/claims/ (7 runs of "
-                         "gaydon, each changing one thing; about 2 min): the table's "
+                    help="first run the claims' experiments into runs/claims/ (9 runs of "
+                         "gaydon, each changing one thing; about 2–3 min): the table's "
                          "'what decides it' is read from them")
 
     sw = sub.add_parser("sweep", help="many runs over a grid or a sample, into one table")
