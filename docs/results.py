@@ -74,8 +74,9 @@ def commands() -> dict[str, list[str]]:
                     *extra, "--figure", f"{key}.png", "--json"]
     out["robustness"] = ["robustness", "--json", "--quiet"]
     # the first folder is the run the claims are checked on: the nominal one
+    # --experiments: the claims' experiments, from which "what decides it" is read
     out["report"] = ["report", "--scenario", "gaydon", "--scenario", "gaydon-no-actuator",
-                     "--scenario", "gaydon-slow-actuator", "--out", "report"]
+                     "--scenario", "gaydon-slow-actuator", "--out", "report", "--experiments"]
     out["bench"] = ["bench", "--ticks", "24275", "--repeats", "3", "--tyre", "mf",
                     "--against", "contact", "--json"]
     out["gym"] = ["bench", "--gym", "--ticks", "12000", "--repeats", "3", "--json"]
@@ -90,6 +91,11 @@ def commands() -> dict[str, list[str]]:
     out["drift"] = ["compare", "--scenarios", "beyond-noise", "--controllers", "emrac",
                     "--set", "adaptation.leakage=0", "--set", "adaptation.switching_rate=0",
                     "--json"]
+    # the look-ahead point along the rear axle's velocity on every shipped scenario
+    # (docs/emrac.md: what decides the corner-cutting claim; the default stays body)
+    out["rear_axle"] = ["compare", "--scenarios", ",".join(shipped_scenarios()),
+                        "--controllers", "emrac", "--set", 'lookahead.direction="rear-axle"',
+                        "--json", "--quiet"]
     return out
 
 
@@ -159,7 +165,8 @@ RUN_KEYS = ("scenario", "controller", "status", "cross_track_rms_m", "cross_trac
 
 
 def _claims(index: str) -> list[dict]:
-    """The claims table of a report's index.md: claim, measured, verdict."""
+    """The claims table of a report's index.md: claim, measured, verdict and what
+    decides it."""
     text = index[index.index("## The thesis's claims"):]
     text = text[:text.index("\n## ", 1)]
     rows = []
@@ -168,7 +175,7 @@ def _claims(index: str) -> list[dict]:
             continue
         cells = [c.strip().replace("\\|", "|")
                  for c in line.strip("|").replace("\\|", "\0").split("|")]
-        rows.append(dict(zip(("claim", "measured", "verdict"),
+        rows.append(dict(zip(("claim", "measured", "verdict", "decides"),
                              (c.replace("\0", "|") for c in cells), strict=True)))
     return rows
 
@@ -217,6 +224,7 @@ def measure() -> dict:
         "world": _world(data),
         "bench_sensors": data["bench_sensors"],
         "drift": [{k: row.get(k) for k in RUN_KEYS} for row in data["drift"]["rows"]],
+        "rear_axle": [{k: row.get(k) for k in RUN_KEYS} for row in data["rear_axle"]["rows"]],
     }
 
 
@@ -506,7 +514,11 @@ def _section_thesis(r: dict) -> list[str]:
     rows = [[f"`{n}`", _f(cases[n]["cross_track_rms_m"], 4, "m"),
              _f(cases[n]["lateral_error_max_m"], 4, "m"), _f(cases[n]["steer_max_rad"], 4, "rad")]
             for n in ROBUSTNESS_CASES if n in cases]
-    claims = [[c["claim"], c["measured"].replace("|", "\\|"), c["verdict"]]
+    # what decides each claim: from the claims' experiments (`report --experiments`);
+    # figures measured before that column existed render without it
+    decided = all("decides" in c for c in r["claims"])
+    claims = [[c["claim"], c["measured"].replace("|", "\\|"), c["verdict"],
+               *([c["decides"].replace("|", "\\|")] if decided else [])]
               for c in r["claims"]]
     return [f"`{r['commands']['robustness']}`: the three actuator cases; the largest",
             "steering difference from the nominal run is "
@@ -514,8 +526,41 @@ def _section_thesis(r: dict) -> list[str]:
             *_table(["case", "ηxt RMS", "ηe max", "δf max"], rows), "",
             f"`{r['commands']['report']}`, on the folders `robustness` wrote: the claims",
             "of the thesis's §5.4 on `gaydon` (what they mean and what they show:",
-            "[emrac.md](emrac.md#what-the-thesis-reports-and-what-the-testbed-measures)).", "",
-            *_table(["claim", "measured", ""], claims), ""]
+            "[emrac.md](emrac.md#what-the-thesis-reports-and-what-the-testbed-measures))" +
+            ("; what decides each, from the claims' experiments that `--experiments` runs:"
+             if decided else "."),
+            *(["[emrac.md](emrac.md#what-decides-each-claim-the-claims-experiments)."]
+              if decided else []), "",
+            *_table(["claim", "measured", "", *(["what decides it"] if decided else [])],
+                    claims), ""]
+
+
+def _section_rear_axle(r: dict) -> list[str]:
+    """EMRAC with the look-ahead point along the rear axle's velocity, against the default
+    (the body axis, the compare rows), on every shipped scenario."""
+    runs = _runs(r)
+
+    def cell(x: dict) -> str:
+        return _f(x["cross_track_rms_m"], 4, "m") if x["status"] == "finished" else \
+            _outcome(x)
+
+    rows, better = [], 0
+    for x in r["rear_axle"]:
+        body = runs.get((x["scenario"], "emrac"))
+        if body is None:
+            continue
+        wins = x["status"] == "finished" and (body["status"] != "finished" or
+                                              x["cross_track_rms_m"] < body["cross_track_rms_m"])
+        better += wins
+        ratio = x["cross_track_rms_m"] / body["cross_track_rms_m"] \
+            if "finished" == x["status"] == body["status"] else None
+        rows.append([f"`{x['scenario']}`", cell(body), cell(x),
+                     "–" if ratio is None else f"{ratio:.3f}"])
+    return [f"`{r['commands']['rear_axle']}`: EMRAC's ηxt RMS with the look-ahead point",
+            "along the rear axle's velocity, against the default body axis (the compare rows",
+            f"above); better on {better} of {len(rows)} shipped scenarios, so the default stays",
+            "the body axis ([emrac.md](emrac.md#what-decides-each-claim-the-claims-experiments)):",
+            "", *_table(["scenario", "body axis", "rear axle's velocity", "ratio"], rows), ""]
 
 
 SENSOR_CASES = (("gaydon", "ideal"), ("gaydon-sensors", "automotive"),
@@ -734,6 +779,8 @@ def render(r: dict) -> str:
              *(["## The ISO 3888-2 lane change", "", *_section_lane_change(r)]
                if "lane_change" in r else []),
              "## The thesis's experiment (§5.4)", "", *_section_thesis(r),
+             *(["### The look-ahead point along the rear axle's velocity", "",
+                *_section_rear_axle(r)] if "rear_axle" in r else []),
              *(["## The world pushes back: wind, rough roads, a loaded car", "",
                 *_section_world(r)] if "world" in r else []),
              "## Sensors and the estimator", "", *_section_sensors(r),

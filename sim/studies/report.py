@@ -4,8 +4,6 @@ from saved runs. It reads run folders (``metrics.json`` and ``trace.parquet``, a
 
 from __future__ import annotations
 
-import json
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +12,9 @@ from sim.experiment.metrics import SUMMARY_COLUMNS
 from sim.experiment.output import atomic_write
 from tracks import InputError
 
+from .claims import EXPERIMENTS, EXPERIMENTS_FOLDER, explain, read_experiments
 from .reproduction import ROBUSTNESS_CASES, claims
+from .saved import SavedRun
 
 RED, BLUE, ORANGE, GREY, GREEN = "#d62728", "#1f77b4", "#ff7f0e", "#7f7f7f", "#2ca02c"
 CASE_COLOURS = {"gaydon-no-actuator": GREEN, "gaydon": BLUE, "gaydon-slow-actuator": RED}
@@ -22,43 +22,6 @@ OFFSET_MAGNIFICATION = 50.0  # the path inset's lateral offsets, magnified
 STATES = (("vy", "lateral velocity vy (m/s)"), ("rz", "yaw rate rz (rad/s)"),
           ("eta_e", "lateral error ηe (m)"), ("dpsi", "heading error Δψ (rad)"),
           ("delta", "actuator state δa (rad)"))
-
-
-@dataclass
-class SavedRun:
-    """A run folder read back: its metrics, trace columns and control period (s)."""
-
-    folder: Path
-    metrics: dict
-    columns: dict[str, np.ndarray]
-    period: float
-
-    @property
-    def name(self) -> str:
-        return self.metrics["scenario"]
-
-    @classmethod
-    def load(cls, folder: Path) -> SavedRun:
-        folder = Path(folder)
-        metrics_path, trace_path = folder / "metrics.json", folder / "trace.parquet"
-        if not folder.is_dir():
-            raise InputError(folder, "no such run folder")
-        if not metrics_path.is_file() or not trace_path.is_file():
-            raise InputError(folder, "no run here: a run folder holds metrics.json and "
-                             "trace.parquet (`emrac-sim run` writes them)")
-        try:
-            metrics = json.loads(metrics_path.read_text(encoding="utf-8"))
-            import pyarrow.parquet as pq
-
-            table = pq.read_table(trace_path)
-        except (OSError, ValueError) as exc:
-            raise InputError(folder, f"cannot read the run ({exc})") from None
-        meta = table.schema.metadata or {}
-        period = float(meta.get(b"control_period", b"0.01"))
-        columns = {name: table.column(name).to_numpy() for name in table.column_names}
-        if "time" not in columns or not isinstance(metrics, dict) or "scenario" not in metrics:
-            raise InputError(folder, "not a run's outputs (no time column or scenario)")
-        return cls(folder, metrics, columns, period)
 
 
 def _figure(rows: int, cols: int = 1, height: float = 2.2, width: float = 10.0):
@@ -234,15 +197,77 @@ def figure_5_9(cases: dict[str, SavedRun], path: Path) -> None:
     _save(fig, path)
 
 
+def figure_claims(runs: dict, path: Path) -> None:
+    """What decides the two unheld claims, from the claims' experiments: (a) EMRAC's ηe
+    peak over LQR's per corner, with nothing and with something to adapt to; (b) per
+    corner, how far the rear slip puts the body-axis look-ahead point inside the path
+    (|αr|·dla) against the mean |ηxt|, on the shipped tyres and on tyres twice as stiff;
+    (c) ηxt along the track with the look-ahead point on the body axis and along the rear
+    axle's and the CG's velocity."""
+    from .claims import HEAVY_MODEL, STIFF_TYRES
+    from .reproduction import corners, peak_ratios, rear_slip_lead
+
+    fig, ax = _figure(1, 3, height=3.6, width=15.0)
+    a, b, c = ax[0]
+    base = runs["gaydon"]
+    for offset, (label, adaptive, fixed, colour) in enumerate((
+            ("shipped model", "gaydon", "lqr", GREY),
+            (f"model mass ×{HEAVY_MODEL:g}", "heavy-model", "heavy-model-lqr", BLUE))):
+        ratios = peak_ratios(runs[adaptive].columns, runs[fixed].columns, base.period)
+        x = np.arange(1, len(ratios) + 1) + 0.2 * (2 * offset - 1)
+        a.bar(x, ratios, width=0.4, color=colour, label=label)
+    a.axhline(1.0, color="black", lw=0.6)
+    a.set_xlabel("corner")
+    a.set_ylabel("EMRAC's ηe peak / LQR's")
+    a.set_title("(a) what adaptation does, corner to corner", fontsize=9)
+    a.set_ylim(0.0, 1.2)
+    a.legend(fontsize=7, frameon=False, loc="upper right", ncols=2)
+    for offset, (label, name, colour) in enumerate((
+            ("shipped tyres", "lqr", BLUE), (f"tyres ×{STIFF_TYRES:g} stiff", "stiff-tyres-lqr",
+                                             ORANGE))):
+        r = runs[name]
+        lead = rear_slip_lead(r.columns, r.period, r.lr, r.lookahead_distance)
+        x = np.arange(1, len(lead) + 1) + 0.2 * (2 * offset - 1)
+        b.bar(x, [v for v, _ in lead], width=0.4, color=colour, alpha=0.5,
+              label=f"|αr|·dla, {label}")
+        b.plot(x, [v for _, v in lead], "o", color=colour, label=f"|ηxt|, {label}")
+    b.set_xlabel("corner (its middle half; LQR)")
+    b.set_ylabel("m")
+    b.set_title("(b) the rear slip's offset and the wide running", fontsize=9)
+    b.legend(fontsize=7, frameon=False)
+    for axis in (a, b):
+        axis.set_xticks(range(1, len(corners(base.columns, base.period)) + 1))
+    for name, label, colour in (("gaydon", "body axis", BLUE),
+                                ("rear-axle", "rear axle's velocity", GREEN),
+                                ("velocity", "CG's velocity", RED)):
+        col = runs[name].columns
+        c.plot(col["s"], col["cross_track_error"], color=colour, lw=0.8, label=label)
+    for corner in corners(base.columns, base.period):
+        if corner.direction < 0:
+            s0, s1 = base.columns["s"][corner.start], base.columns["s"][corner.stop - 1]
+            c.axvspan(s0, s1, color=GREY, alpha=0.15, lw=0)
+    c.axhline(0.0, color="black", lw=0.6)
+    c.set_xlabel("s (m); right-hand corners shaded")
+    c.set_ylabel("ηxt (m; > 0 inside a right-hand corner)")
+    c.set_title("(c) the look-ahead point's line", fontsize=9)
+    c.legend(fontsize=7, frameon=False, loc="lower left")
+    fig.suptitle("what decides the two unheld claims (the claims' experiments)")
+    _save(fig, path)
+
+
 # the summary table's metric columns (the run's names and speed go elsewhere)
 METRIC_ROWS = tuple(c for c in SUMMARY_COLUMNS if c[0] not in ("scenario", "track", "controller",
                                                        "real_time_factor"))
 
 
-def report(folders: list[Path], out: Path) -> list[Path]:
+def report(folders: list[Path], out: Path,
+           experiments: Path = EXPERIMENTS_FOLDER) -> list[Path]:
     """Write the figures and ``index.md`` for these run folders into ``out``; the first
-    folder is the run the single-run figures show. Returns the files written."""
+    folder is the run the single-run figures show. The claims' "what decides it" comes
+    from the claims' experiments under ``experiments`` (``sim.studies.claims``) where all
+    of them are there. Returns the files written."""
     runs = [SavedRun.load(f) for f in folders]  # every folder checked before drawing
+    explained = read_experiments(experiments)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -265,9 +290,12 @@ def report(folders: list[Path], out: Path) -> list[Path]:
         figure_5_9({n: by_name[n] for n in ROBUSTNESS_CASES},
                    target("fig5_9_actuator_cases.png"))
     cases = {n: by_name[n].columns for n in ROBUSTNESS_CASES} if have_cases else None
-    table = claims(main.columns, main.period, cases)
+    if explained is not None:
+        figure_claims(explained, target("claims_experiments.png"))
+    table = explain(claims(main.columns, main.period, cases), explained, cases)
     index = out / "index.md"
-    text = _index(runs, main, [p.name for p in written], table, have_cases)
+    text = _index(runs, main, [p.name for p in written], table, have_cases,
+                  explained, experiments)
     atomic_write(index, lambda tmp: tmp.write_text(text, encoding="utf-8"))
     written.append(index)
     return written
@@ -277,7 +305,8 @@ def markdown_cell(text: str) -> str:
     return text.replace("|", "\\|")
 
 
-def _index(runs: list[SavedRun], main: SavedRun, figures: list[str], table, have_cases) -> str:
+def _index(runs: list[SavedRun], main: SavedRun, figures: list[str], table, have_cases,
+           explained=None, experiments: Path = EXPERIMENTS_FOLDER) -> str:
     lines = [f"# Report: {main.name} ({main.metrics.get('track', '?')}, "
              f"{main.metrics.get('controller', '?')})", "",
              "Made by `emrac-sim report` from the saved runs " +
@@ -289,16 +318,34 @@ def _index(runs: list[SavedRun], main: SavedRun, figures: list[str], table, have
                  for r in runs]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     lines += ["", f"## The thesis's claims (§5.4) on {main.name}", "",
-              "| claim | measured | |", "| --- | --- | --- |"]
-    lines += [f"| {c.claim} | {markdown_cell(c.measured)} | {c.mark} |" for c in table]
+              "| claim | measured | | what decides it |", "| --- | --- | --- | --- |"]
+    lines += [f"| {c.claim} | {markdown_cell(c.measured)} | {c.mark} | "
+              f"{markdown_cell(c.decides)} |" for c in table]
+    lines += ["", "## The claims' experiments", ""]
+    if explained is None:
+        lines += [f"(Not in `{experiments}`: `emrac-sim report --experiments` runs them.)"]
+    else:
+        lines += [f"Each changes one thing against `gaydon` (EMRAC, Magic Formula tyres), read "
+                  f"from `{experiments}/NAME/`; the \"what decides it\" column is from these.",
+                  "", "| run | what it changes | status | ηxt RMS m | ηe max m |",
+                  "| --- | --- | --- | --- | --- |"]
+        for spec in EXPERIMENTS:
+            r = explained[spec.name]
+            xt = np.asarray(r.columns["cross_track_error"])
+            eta = r.columns.get("ctrl_x_2")
+            lines.append(f"| `{spec.name}` | {spec.changes} | {r.status} | "
+                         f"{float(np.sqrt(np.mean(xt * xt))):.4f} | "
+                         + ("–" if eta is None else f"{float(np.max(np.abs(eta))):.4f}") + " |")
     lines += ["", "## Figures", ""]
     titles = {"fig5_3": "Desired curvature and speed (fig. 5.3)",
               "fig5_6": "States against the reference model (fig. 5.6)",
               "fig5_7": "Path and curvature (fig. 5.7)",
               "fig5_8": "Steering and switching action (fig. 5.8)",
-              "fig5_9": "The three actuator cases (fig. 5.9)"}
+              "fig5_9": "The three actuator cases (fig. 5.9)",
+              "claims": "What decides the two unheld claims (the claims' experiments)"}
     for name in figures:
-        lines += [f"### {titles[name[:6]]}", "", f"![{titles[name[:6]]}]({name})", ""]
+        title = titles[name.split("_")[0] if name.startswith("claims") else name[:6]]
+        lines += [f"### {title}", "", f"![{title}]({name})", ""]
     if "fig5_6_states.png" not in figures:
         lines += ["(No fig. 5.6: this controller has no reference model.)", ""]
     if not have_cases:
