@@ -50,7 +50,14 @@ class AdaptationGains:
     the model's prediction at the measured slip angles, both low-passed over
     ``linear_share_window`` (s) and judged where |⟨ay,lin⟩| ≥ ``linear_share_min_accel``
     (m/s²); w rises linearly from 0 at ρ = ``linear_share_low`` to 1 at
-    ``linear_share_high``. ``linear_share_high`` = 0 turns the weighting off (w = 1)."""
+    ``linear_share_high``. ``linear_share_high`` = 0 turns the weighting off (w = 1). Above
+    the model, w falls back linearly from 1 at ρ = ``linear_share_falloff`` to 0 at
+    ``linear_share_ceiling`` (0: no upper side): a car that delivers far more than the model
+    is as far from it as one that delivers far less.
+
+    Normalised adaptation: above ``normalised_speed`` (m/s) the rates α, β and αN are
+    scaled by ‖Ce(vn)‖/‖Ce(vx)‖, so the effective rate of the law stays at its value at vn
+    while the error output Ce grows with speed (0: no normalisation)."""
 
     alpha: float = field(default=1.0, metadata={
         "doc": "α: adaptation rate of the state and reference gains", "range": "[0, 1e6]"})
@@ -81,6 +88,15 @@ class AdaptationGains:
     linear_share_min_accel: float = field(default=0.5, metadata={
         "doc": "below this predicted lateral acceleration w is held", "unit": "m/s²",
         "range": "[0, 100]"})
+    linear_share_falloff: float = field(default=1.6, metadata={
+        "doc": "above the model: w falls from 1 at this share ρ (the car delivering more "
+               "lateral acceleration than the model predicts)", "range": "[0, 10]"})
+    linear_share_ceiling: float = field(default=1.8, metadata={
+        "doc": "w is 0 from this share ρ on (0: no upper side)", "range": "[0, 10]"})
+    normalised_speed: float = field(default=30.0, metadata={
+        "doc": "above this speed the adaptation rates are scaled by ‖Ce(vn)‖/‖Ce(vx)‖, "
+               "holding the law's effective rate while Ce grows with speed (0: off)",
+        "unit": "m/s", "range": "[0, 50]"})
 
     def __post_init__(self) -> None:
         for name, value in self.__dict__.items():
@@ -95,6 +111,14 @@ class AdaptationGains:
                                  "linear_share_high = 0: no weighting)")
             if self.linear_share_window <= 0:
                 raise ValueError("linear_share_window must be > 0 s")
+            if self.linear_share_ceiling > 0 and not (
+                    self.linear_share_high < self.linear_share_falloff
+                    < self.linear_share_ceiling):
+                raise ValueError(f"linear_share_ceiling {self.linear_share_ceiling:g} must be "
+                                 f"above linear_share_falloff {self.linear_share_falloff:g}, "
+                                 f"and that above linear_share_high "
+                                 f"{self.linear_share_high:g} (or set linear_share_ceiling "
+                                 "= 0: no upper side)")
 
 
 def _record_shapes(n: int) -> dict[str, tuple[int, ...]]:
@@ -125,7 +149,8 @@ LATTICE_STEP = 0.01  # m/s between the rows a controller tick looks up
 
 
 @lru_cache(maxsize=8)  # a lattice is ≈5 MB of floats
-def _lattice(sch: DesignSchedule, gain_bound: float) -> tuple[list[tuple], np.ndarray]:
+def _lattice(sch: DesignSchedule, gain_bound: float,
+             normalised_speed: float = 0.0) -> tuple[list[tuple], np.ndarray]:
     """The schedule's packed rows extended with the gain bounds b|K0| and b|KR0|
     (interpolated from the grid's bounds: an upper envelope of b|K0(vx)|), then
     interpolated linearly onto a lattice ``LATTICE_STEP`` apart: a tick takes the nearest
@@ -133,9 +158,10 @@ def _lattice(sch: DesignSchedule, gain_bound: float) -> tuple[list[tuple], np.nd
     step's speed off, which moves the closed-loop figures in their fifth digit).
 
     Returns each row split into plain-float parts for the tick (K0, KR0, Ce, Φ row-major,
-    Γ, the ΔK bounds and the ΔKR bound), and the bound columns as an array (rows × n + 1)
-    for checking a whole trace. Cached: several controllers of one run set share it,
-    read-only."""
+    Γ, the ΔK bounds, the ΔKR bound and the rates' normalisation ‖Ce(vn)‖/‖Ce‖, exactly 1
+    at and below vn = ``normalised_speed`` or everywhere when it is 0), and the bound
+    columns as an array (rows × n + 1) for checking a whole trace. Cached: several
+    controllers of one run set share it, read-only."""
     speeds, n = sch.speeds, sch.n
     if not np.allclose(np.diff(speeds), speeds[1] - speeds[0]):
         raise ValueError("the EMRAC schedule needs a uniform speed grid")
@@ -147,8 +173,17 @@ def _lattice(sch: DesignSchedule, gain_bound: float) -> tuple[list[tuple], np.nd
     lattice = np.stack([np.interp(lattice_speeds, speeds, column) for column in table.T],
                        axis=1)
     w = sch.table.shape[1]
+    scale = np.ones(len(lattice_speeds))
+    if normalised_speed > 0:
+        norms = np.linalg.norm(lattice[:, sch.sl_Ce], axis=1)
+        i = min(int(round((normalised_speed - speeds[0]) / LATTICE_STEP)), steps)
+        if i >= 0:  # below the grid every row is above vn: normalise all to its first
+            scale[i + 1:] = norms[i] / norms[i + 1:]
+        else:
+            scale[:] = norms[0] / norms
     rows = [(r[sch.sl_K0], r[sch.sl_KR0], r[sch.sl_Ce], r[sch.sl_Phi], r[sch.sl_Gamma],
-             r[w:w + n], r[w + n]) for r in lattice.tolist()]
+             r[w:w + n], r[w + n], f) for r, f in zip(lattice.tolist(), scale.tolist(),
+                                                      strict=True)]
     bounds = lattice[:, w:].copy()
     bounds.flags.writeable = False
     return rows, bounds
@@ -183,7 +218,7 @@ class Emrac:
 
     def _prepare_tables(self) -> None:
         sch, g = self.schedule, self.gains
-        self._rows, self._bounds = _lattice(sch, g.gain_bound)
+        self._rows, self._bounds = _lattice(sch, g.gain_bound, g.normalised_speed)
         self._v0, self._inv_step = float(sch.speeds[0]), 1.0 / LATTICE_STEP
         self._last = len(self._rows) - 1
         T = self.period
@@ -201,6 +236,7 @@ class Emrac:
         self._cf_m = p.cf / p.mass
         self._cr_m = p.cr / p.mass
         self._share_decay = math.exp(-T / g.linear_share_window) if self._weighted else 0.0
+        self._ceiling = g.linear_share_ceiling if self._weighted else 0.0
 
     # -- interface -----------------------------------------------------------------------
     def reset(self) -> None:
@@ -227,7 +263,7 @@ class Emrac:
         g, n = self.gains, self.n
         vx = m.vx
         # The scheduled design at this speed.
-        K0, KR0, Ce, Phi, Gamma, bound, kr_bound = self._rows[self._lattice_index(vx)]
+        K0, KR0, Ce, Phi, Gamma, bound, kr_bound, norm = self._rows[self._lattice_index(vx)]
         # 1. The controller's own path states over the last period (forward Euler).
         first = not self._states.started
         x = self._states.update(m, self.u)
@@ -239,7 +275,8 @@ class Emrac:
         xe = list(map(sub, xm, x))
         ye = sum(map(mul, Ce, xe))
         w = self._linear_weight(m) if self._weighted else 1.0
-        wye = w * ye
+        # The adaptation's error: weighted, and normalised above vn (norm is 1 below it).
+        wye = w * ye * norm
         dk = self._dk
         if self.adapt and vx >= g.freeze_speed and not self.saturated:
             leak, c = self._leak, self._rate * wye
@@ -295,6 +332,8 @@ class Emrac:
             return self.linear_weight
         rho = self.linear_share = self._ay_mean / lin
         w = (rho - g.linear_share_low) / (g.linear_share_high - g.linear_share_low)
+        if self._ceiling > 0 and rho > g.linear_share_falloff:
+            w = (self._ceiling - rho) / (self._ceiling - g.linear_share_falloff)
         self.linear_weight = w = 0.0 if w < 0.0 else (1.0 if w > 1.0 else w)
         return w
 
