@@ -11,7 +11,7 @@ import pytest
 from linear_plant import corner_profile, simulate
 
 import sim
-from emrac import AdaptationGains, Emrac, LookAhead, LookAheadPlanner, VehicleParams
+from emrac import AdaptationGains, Emrac, LookAhead, LookAheadPlanner, Measurement, VehicleParams
 
 NOMINAL = VehicleParams()
 # The controller's model is 30 % too stiff and its actuator 25 % too fast, behind a
@@ -185,3 +185,77 @@ def test_the_linear_weight_covers_the_proportional_term_and_the_switching_action
     term unweighted it does not)."""
     result = sim.run("beyond-grip", strong)
     assert result.status == "finished", result.status
+
+
+# The plant twice as stiff as the model (both axles; the linear plant has no peak force).
+STIFFER = dataclasses.replace(NOMINAL, cornering_stiffness_front=2.0 * 140e3,
+                              cornering_stiffness_rear=2.0 * 140e3)
+
+
+def test_the_linear_weight_closes_where_the_car_delivers_far_more_than_the_model():
+    """Tyres twice as stiff as the model's deliver about twice its lateral acceleration
+    (ρ ≈ 2): past ``linear_share_ceiling`` the weight is 0 in the corners and the gains
+    stay at the design, where the weight without its upper side (w = 1 for ρ ≥ 0.9)
+    moves them."""
+    kappa, length = corner_profile(repeats=2)
+
+    def drive(gains):
+        ctrl = Emrac(NOMINAL, gains=gains)
+        return simulate(ctrl, STIFFER, _planner(), kappa, length / 15.0,
+                        transport_delay_ticks=3)
+
+    closed = drive(AdaptationGains())
+    judged = np.abs(closed.records["linear_share"] - 1.0) > 1e-12
+    assert judged.mean() > 0.3
+    share = closed.records["linear_share"][judged]
+    assert 1.8 < np.median(share) < 2.2, np.median(share)
+    assert np.mean(closed.records["linear_weight"][judged] == 0.0) > 0.9
+    assert closed.records["KN"][-len(share) // 2:].max() < 1e-6  # leaked away, held at 0
+    open_ = drive(AdaptationGains(linear_share_ceiling=0.0))
+    assert open_.records["linear_weight"].min() == 1.0
+    # Over the second corner: the first corner's entry moved them before ρ was judged.
+    half = len(closed.records["delta_K"]) // 2
+    weighted = np.abs(closed.records["delta_K"][half:]).max()
+    unweighted = np.abs(open_.records["delta_K"][half:]).max()
+    assert weighted < 0.2 * unweighted, (weighted, unweighted)
+
+
+def test_above_the_normalised_speed_the_rates_are_scaled_by_the_error_outputs_norm():
+    """One adaptive step from the same state: up to vn (25 m/s) the normalised law is the
+    law without normalisation bit for bit; at 40 m/s its steps in ΔK, ΔKR and KN are
+    ‖Ce(vn)‖/‖Ce(40)‖ ≈ 0.21 of those."""
+    vn = AdaptationGains().normalised_speed
+
+    def first_step(vx: float, normalised_speed: float):
+        ctrl = Emrac(NOMINAL, gains=AdaptationGains(normalised_speed=normalised_speed))
+        m = Measurement()
+        m.vx, m.reference_curvature = vx, 0.0002
+        ctrl.step(m)  # the reference model starts where the car is
+        m.vy, m.yaw_rate = 0.002, 0.001
+        ctrl.step(m)
+        assert not ctrl.saturated  # (saturation freezes adaptation)
+        return np.array([*ctrl.delta_gain, ctrl.delta_reference_gain, ctrl.switching_gain])
+
+    for vx in (15.0, vn):
+        assert np.array_equal(first_step(vx, vn), first_step(vx, 0.0))
+    ctrl = Emrac(NOMINAL)
+    ratio = (np.linalg.norm(ctrl.schedule.at(vn)["Ce"])
+             / np.linalg.norm(ctrl.schedule.at(40.0)["Ce"]))
+    assert 0.15 < ratio < 0.25
+    normalised, plain = first_step(40.0, vn), first_step(40.0, 0.0)
+    assert np.count_nonzero(plain) >= 4  # ΔK of vy, rz and Δψ, ΔKR, KN (ηe, δa are 0)
+    np.testing.assert_allclose(normalised, ratio * plain, rtol=1e-3)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", ["beyond-stiff-tyres", "beyond-top-speed"])
+def test_where_the_car_is_stiffer_than_its_model_or_fast_emrac_does_no_worse_than_lqr(
+        scenario):
+    """Tyres twice as stiff as the model's (LKY 2), and Brands Hatch at up to 40 m/s with
+    all of μ·g: the law without its upper weight, or without normalisation, spun in these;
+    EMRAC finishes within 5 % of its design's ηxt RMS."""
+    emrac = sim.run(scenario)
+    lqr = sim.run(scenario, controller="lqr")
+    assert lqr.status == "finished"
+    assert emrac.status == "finished", emrac.status
+    assert emrac.metrics["cross_track_rms_m"] <= 1.05 * lqr.metrics["cross_track_rms_m"]
