@@ -93,7 +93,7 @@ class AdaptationGains:
                "lateral acceleration than the model predicts)", "range": "[0, 10]"})
     linear_share_ceiling: float = field(default=1.8, metadata={
         "doc": "w is 0 from this share ρ on (0: no upper side)", "range": "[0, 10]"})
-    normalised_speed: float = field(default=25.0, metadata={
+    normalised_speed: float = field(default=26.0, metadata={
         "doc": "above this speed the adaptation rates are scaled by ‖Ce(vn)‖/‖Ce(vx)‖, "
                "holding the law's effective rate while Ce grows with speed (0: off)",
         "unit": "m/s", "range": "[0, 50]"})

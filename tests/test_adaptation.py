@@ -221,9 +221,9 @@ def test_the_linear_weight_closes_where_the_car_delivers_far_more_than_the_model
 
 
 def test_above_the_normalised_speed_the_rates_are_scaled_by_the_error_outputs_norm():
-    """One adaptive step from the same state: up to vn (25 m/s) the normalised law is the
+    """One adaptive step from the same state: up to vn (26 m/s) the normalised law is the
     law without normalisation bit for bit; at 40 m/s its steps in ΔK, ΔKR and KN are
-    ‖Ce(vn)‖/‖Ce(40)‖ ≈ 0.21 of those."""
+    ‖Ce(vn)‖/‖Ce(40)‖ ≈ 0.23 of those."""
     vn = AdaptationGains().normalised_speed
 
     def first_step(vx: float, normalised_speed: float):
