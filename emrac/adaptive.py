@@ -9,7 +9,10 @@
 α, β and αN are weighted by w ∈ [0, 1], the share of the lateral acceleration the linear
 model predicts that the car delivers (``linear_weight``): adaptation acts where the plant
 behaves like the model it was derived for, and leaks back to the design where the tyres
-have left their linear range (docs/emrac.md, "Where the model holds").
+have left their linear range, or where the car delivers far more than the model predicts
+(docs/emrac.md, "Where the model holds"). Above ``normalised_speed`` vn the rates are
+scaled by ‖Ce(vn)‖/‖Ce(vx)‖: the error output grows with speed, and with it the law's
+effective rate.
 
 The nominal design (K0, KR0, Am, Bm, Ce) is scheduled on speed, and the integral gains
 adapt their deviation from it (ΔK = KI − K0(vx)), so σ-modification leaks that deviation

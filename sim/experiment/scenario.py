@@ -478,6 +478,9 @@ def load_scenario(spec: str | None = None,
     path = scenario_path(spec or "gaydon")
     source = str(path)
     raw = read_raw(path)
+    # The file's own relative paths, found beside it (as its bases' are): the values then
+    # say which file, so the resolved text (``--show``) loads back to the same values.
+    _absolute_paths(raw, SCHEMA, resolver(path.parent))
     pairs = [(canonical_key(key), value) for key, value in normalise_overrides(overrides)]
     overridden = set()
     for key, value in pairs:
