@@ -180,9 +180,9 @@ def _lattice(sch: DesignSchedule, gain_bound: float,
     if normalised_speed > 0:
         norms = np.linalg.norm(lattice[:, sch.sl_Ce], axis=1)
         i = min(int(round((normalised_speed - speeds[0]) / LATTICE_STEP)), steps)
-        if i >= 0:  # below the grid every row is above vn: normalise all to its first
+        if i >= 0:  # the rows above vn, to vn's row (beyond the grid's top: none)
             scale[i + 1:] = norms[i] / norms[i + 1:]
-        else:
+        else:  # vn below the grid: every row is above it, normalised to the first
             scale[:] = norms[0] / norms
     rows = [(r[sch.sl_K0], r[sch.sl_KR0], r[sch.sl_Ce], r[sch.sl_Phi], r[sch.sl_Gamma],
              r[w:w + n], r[w + n], f) for r, f in zip(lattice.tolist(), scale.tolist(),
