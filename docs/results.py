@@ -739,7 +739,20 @@ def glance(r: dict) -> list[str]:
             f"The MPC's OSQP solve on `gaydon`: {_f(mpc['mpc_solve_ms_mean'], 2, 'ms')} a tick "
             f"on average, {_f(mpc['mpc_solve_ms_p99'], 2, 'ms')} at the 99th percentile, "
             f"{_f(mpc['real_time_factor'], 1)}× real time (wall clock: "
-            "[`results.md`](docs/results.md#speed) says on what machine).", "", GLANCE_END]
+            "[`results.md`](docs/results.md#speed) says on what machine).", "",
+            *_glance_claims(r), GLANCE_END]
+
+
+def _glance_claims(r: dict) -> list[str]:
+    """The thesis's claims on `gaydon`: each verdict and, in short, what decides it (the
+    decides cell's lead phrase, before its figures; results.md has them)."""
+    if not all(c.get("decides") for c in r["claims"]):
+        return []
+    rows = [[c["claim"], c["verdict"], c["decides"].split(":")[0]] for c in r["claims"]]
+    return ["The thesis's §5.4 claims on `gaydon`, and what decides each (the figures, from "
+            "the runs `emrac-sim report --experiments` makes: "
+            "[`results.md`](docs/results.md#the-thesiss-experiment-54)):", "",
+            *_table(["claim", "on `gaydon`", "what decides it"], rows), ""]
 
 
 def _glance_cell(run: dict | None) -> str:
