@@ -236,7 +236,8 @@ def decisions(runs: dict[str, ExperimentRun],
     worked = peak_ratios(heavy.columns, heavy_lqr.columns, period)
     peaks = eta_peaks(heavier.columns, period)
     out["its peak falls corner to corner"] = (
-        "whether there is a model error to adapt to: the peaks follow the corners' severity (without "
+        "whether there is a model error to adapt to: the peaks follow the corners' "
+        "severity (without "
         f"adaptation {_seq(eta_peaks(lqr.columns, period), 4)} m); EMRAC's over LQR's per "
         f"corner {_seq(same)} on the shipped plant, {_seq(worked)} with the {mass} ("
         f"{_trend(worked)}); "
@@ -278,7 +279,8 @@ def decisions(runs: dict[str, ExperimentRun],
     verdict = "cuts every right-hand corner" if cuts_corners(sides) else \
         "no longer wide" if sum(a + b for a, b in sides) > 0 else "still wide"
     out["the look-ahead cuts corners: ηxt > 0 entering a right-hand corner, < 0 leaving it"] = (
-        "where the look-ahead point lies, which the rear slip turns inside the path: on the body axis the rear slip angle puts it "
+        "where the look-ahead point lies, which the rear slip turns inside the path: on the "
+        "body axis the rear slip angle puts it "
         f"|αr|·dla {_seq([a for a, _ in lead])} m inside the path per corner (|ηxt| there "
         f"{_seq([x for _, x in lead])} m); along the rear axle's velocity ηxt RMS "
         f"{_rms(option):.4f} m against {_rms(base):.4f} m, entry / exit "
