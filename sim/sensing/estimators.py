@@ -205,12 +205,12 @@ class SingleTrackEkf:
         return vx, vy, yaw_rate, x, y, yaw
 
 
-def nees_of(trace, covariances: list[bytes]) -> np.ndarray:
+def nees_of(trace, covariances: bytes | bytearray) -> np.ndarray:
     """εₖ = x̃ₖᵀPₖ⁻¹x̃ₖ of every tick: the true state (the trace's ``vx`` … ``yaw`` and
     ``true_gyro_bias``) against the estimate (``est_…``), with each tick's covariance
-    (``STATE`` order, float64 bytes); NaN where one is singular."""
+    (``STATE`` order, float64, one tick's after another's); NaN where one is singular."""
     n = len(STATE)
-    P = np.frombuffer(b"".join(covariances), dtype=np.float64).reshape(-1, n, n)
+    P = np.frombuffer(covariances, dtype=np.float64).reshape(-1, n, n)
     true = np.column_stack([trace[c] for c in ("vx", "vy", "yaw_rate", "x", "y", "yaw",
                                                 "true_gyro_bias")])
     est = np.column_stack([trace[f"est_{c}"] for c in ("vx", "vy", "yaw_rate", "x", "y",
