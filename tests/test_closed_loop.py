@@ -164,6 +164,7 @@ def test_emrac_sim_run_with_no_arguments(tmp_path):
                 "lateral_accel_max_mps2", "speed_error_rms_mps", "switching_norm_max",
                 "gains_within_bounds", "failure_time_s", "failure_distance_m",
                 "slip_angle_max_rad", "wheel_load_min_n", "estimation", "gain_norm_per_lap",
+                "gain_per_lap",
                 "trace_sha256"}
     assert set(metrics) == expected
     assert set(metrics["model_error_rms"]) == {"vy", "rz", "eta_e", "dpsi", "delta"}

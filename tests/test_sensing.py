@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from sim.experiment.closed_loop import Experiment, run
-from sim.experiment.metrics import compute_metrics, estimation_metrics
+from sim.experiment.metrics import compute_metrics, estimation_metrics, noise_share_per_lap
 from sim.experiment.scenario import load_scenario
 from sim.sensing.analysis import allan_deviation, latency, noise_figures, sample_period
 from sim.sensing.sensors import PRESETS
@@ -366,18 +366,30 @@ def test_every_controller_finishes_on_the_automotive_sensors(controller):
 
 @pytest.mark.slow
 def test_without_sigma_modification_emracs_gains_drift_on_noisy_measurements():
-    """beyond-noise, ‖ΔK‖ at each lap's end: with σ = 0 and no switching action it grows
-    lap after lap, to at least 2× the first lap's (until the drift spins the car, in the
-    last lap); with the defaults it never rises more than 10 % above the first lap's (σ's
-    leak towards the design holds it: removing the leak from the law fails this)."""
-    default = compute_metrics(drive("beyond-noise"))
-    bare = compute_metrics(drive("beyond-noise", "adaptation.leakage=0",
-                                 "adaptation.switching_rate=0"))
-    assert default["status"] == "finished"
-    held = default["gain_norm_per_lap"]
-    # the laps completed (a run that spun also reports ‖ΔK‖ where it spun)
-    grown = bare["gain_norm_per_lap"][: None if bare["status"] == "finished" else -1]
-    assert len(held) == 7 and len(grown) >= 5
+    """beyond-noise: the noise's share of EMRAC's adapted state gain in each lap,
+    ‖ΔK̄ − ΔK̄ideal‖ (the lap's mean ΔK against the same controller's on ideal sensors,
+    which takes out its adaptation to the tyres and the bank: without σ that part alone
+    grows 1.6× over the seven laps, converging, noise or not). Lap 1 is the warm-up: ΔK
+    starts at 0 and σ's time constant is 1/σ = 20 s, 0.4 of a lap (on ideal sensors the
+    default's lap 2 is its lap 7 within 0.1 %). From lap 2 to the last lap completed
+    (σ = 0 spins in the seventh: its sixth), with σ = 0 and no switching action the
+    share grows lap after lap, to at least 2× lap 2's; with the defaults every lap's
+    stays within 10 % of lap 2's (σ's leak towards the design holds it: removing the
+    leak from the law fails this)."""
+    ideal = ('sensors.preset="ideal"', 'estimator.mode="truth"')
+    bare = ("adaptation.leakage=0", "adaptation.switching_rate=0")
+
+    def share(*overrides: str) -> tuple[dict, list[float]]:
+        noisy = compute_metrics(drive("beyond-noise", *overrides))
+        clean = compute_metrics(drive("beyond-noise", *overrides, *ideal))
+        assert clean["status"] == "finished" and len(clean["gain_per_lap"]) == 7
+        return noisy, noise_share_per_lap(noisy["gain_per_lap"], clean["gain_per_lap"])
+
+    default, held = share()
+    drifting, grown = share(*bare)
+    assert default["status"] == "finished" and len(held) == 7
+    assert len(grown) >= 6  # the laps it completed before the drift spun the car
+    grown, held = grown[1:], held[1:]  # lap 1: the warm-up
     assert all(b > a for a, b in zip(grown, grown[1:], strict=False))
     assert grown[-1] >= 2.0 * grown[0]
-    assert max(held) <= 1.1 * held[0]
+    assert all(abs(h / held[0] - 1.0) <= 0.1 for h in held)

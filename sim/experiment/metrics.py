@@ -78,6 +78,28 @@ def gain_norm_per_lap(tr: Trace, lap_length: float) -> list[float] | None:
     return [float(norm[i]) for i in ends]
 
 
+def gain_per_lap(tr: Trace, lap_length: float, laps: int) -> list[list[float]] | None:
+    """ΔK̄, the adapted state gain's deviation from its design averaged over each lap a
+    run completed (at most ``laps``; a lap it ended in is left out), for a controller
+    recording ``delta_K`` (EMRAC); None otherwise. ``noise_share_per_lap`` compares two
+    runs' (noisy and ideal sensors) to take out what the noise did to the gains."""
+    if "delta_K" not in tr.shapes or not tr.ticks:
+        return None
+    gains = tr["ctrl_delta_K"].reshape(tr.ticks, -1)
+    lap = np.floor(tr["s"] / lap_length).astype(int)
+    done = min(laps, int(tr["s"][-1] // lap_length))
+    return [gains[lap == i].mean(axis=0).tolist() for i in range(done)]
+
+
+def noise_share_per_lap(noisy: list[list[float]], ideal: list[list[float]]) -> list[float]:
+    """‖ΔK̄noisy − ΔK̄ideal‖ of each lap both runs completed: the part of the adapted state
+    gain the measurement noise put there, the same controller's gain on ideal sensors
+    (its adaptation to the tyres and the road, which converges on its own without σ)
+    taken out. Its growth lap after lap is parameter drift."""
+    return [float(np.linalg.norm(np.subtract(a, b)))
+            for a, b in zip(noisy, ideal, strict=False)]
+
+
 def compute_metrics(result: RunResult) -> dict:
     """The metrics object of ``run --metrics``: its documented keys, the controller's
     (``CONTROLLER_METRICS``) as its ``run_metrics`` gives them, then any of its own."""
@@ -123,6 +145,8 @@ def compute_metrics(result: RunResult) -> dict:
         "failure_distance_m": result.distance if failed else None,
         "estimation": estimation_metrics(tr),
         "gain_norm_per_lap": gain_norm_per_lap(tr, exp.track.length)
+        if exp.track.closed and exp.laps > 1 else None,
+        "gain_per_lap": gain_per_lap(tr, exp.track.length, exp.laps)
         if exp.track.closed and exp.laps > 1 else None,
         "trace_sha256": tr.sha256(),
         **{key: value for key, value in own.items() if key not in CONTROLLER_METRICS},
