@@ -90,6 +90,12 @@ def commands() -> dict[str, list[str]]:
     out["drift"] = ["compare", "--scenarios", "beyond-noise", "--controllers", "emrac",
                     "--set", "adaptation.leakage=0", "--set", "adaptation.switching_rate=0",
                     "--json"]
+    # the same two on ideal sensors: their ΔK is the adaptation to the tyres and the bank,
+    # taken out of the noisy runs' to leave what the noise did (noise_share_per_lap)
+    ideal = ["--set", 'sensors.preset="ideal"', "--set", 'estimator.mode="truth"']
+    out["drift_ideal"] = ["compare", "--scenarios", "beyond-noise", "--controllers", "emrac",
+                          *ideal, "--json"]
+    out["drift_bare_ideal"] = [*out["drift"][:-1], *ideal, "--json"]
     return out
 
 
@@ -155,7 +161,7 @@ RUN_KEYS = ("scenario", "controller", "status", "cross_track_rms_m", "cross_trac
             "lateral_error_max_m", "steer_max_rad", "steer_rate_rms_rad_s",
             "lateral_accel_max_mps2", "switching_norm_max", "slip_angle_max_rad",
             "failure_distance_m", "distance_m", "sim_time_s", "estimation",
-            "gain_norm_per_lap", "trace_sha256")
+            "gain_norm_per_lap", "gain_per_lap", "trace_sha256")
 
 
 def _claims(index: str) -> list[dict]:
@@ -216,7 +222,8 @@ def measure() -> dict:
         "gym": data["gym"],
         "world": _world(data),
         "bench_sensors": data["bench_sensors"],
-        "drift": [{k: row.get(k) for k in RUN_KEYS} for row in data["drift"]["rows"]],
+        **{key: [{k: row.get(k) for k in RUN_KEYS} for row in data[key]["rows"]]
+           for key in ("drift", "drift_ideal", "drift_bare_ideal")},
     }
 
 
@@ -539,13 +546,20 @@ def _section_sensors(r: dict) -> list[str]:
         rows.append(cells)
     b = r["bench_sensors"]
     tick = b["per_tick_us"]
-    default = (runs.get(("beyond-noise", "emrac")) or {}).get("gain_norm_per_lap") or []
+    from sim.experiment.metrics import noise_share_per_lap
+
+    default = runs.get(("beyond-noise", "emrac")) or {}
     bare = r["drift"][0] if r["drift"] else {}
-    drift = bare.get("gain_norm_per_lap") or []
+
+    def share(noisy: dict, key: str) -> list[float]:  # the noise's part of ΔK, each lap
+        clean = (r.get(key) or [{}])[0].get("gain_per_lap") or []
+        return noise_share_per_lap(noisy.get("gain_per_lap") or [], clean)
 
     def laps(values: list[float]) -> str:
-        growth = f" ({values[-1] / values[0]:.2f}× first to last)" if values else ""
-        return ", ".join(f"{v:.4f}" for v in values) + growth
+        # lap 1 is the warm-up (ΔK starts at 0; 1/σ = 20 s): growth from lap 2
+        growth = f" ({values[-1] / values[1]:.2f}× lap 2's in the last)" \
+            if len(values) > 2 else ""
+        return ", ".join(f"{1e3 * v:.1f}" for v in values) + growth
 
     return [f"From `{r['commands']['compare']}`: ηxt RMS of each controller on the ideal",
             "sensors (`gaydon`), the automotive ones (`gaydon-sensors`) and the degraded ones",
@@ -558,10 +572,15 @@ def _section_sensors(r: dict) -> list[str]:
             f"sensors and the filter cost {tick['sensing']:.1f} µs a tick (projection "
             f"{tick['projection']:.1f}, controller {tick['controller']:.1f}, other "
             f"{tick['other']:.1f} µs).", "",
-            "`beyond-noise`, ‖ΔK‖ at the end of each lap: with the defaults (the compare",
-            f"rows) {laps(default)}; without σ-modification and switching",
-            f"(`{r['commands']['drift']}`) {laps(drift)}; that run: {_outcome(bare or None)}.",
-            ""]
+            "`beyond-noise`, the noise's share of EMRAC's adapted state gain in each lap it",
+            "completed, ‖ΔK̄ − ΔK̄ideal‖ × 10³ (the lap's mean ΔK against the same controller's",
+            f"on ideal sensors, `{r['commands']['drift_ideal']}` and the same with σ = 0; see",
+            "docs/sensors.md): with the defaults (the compare rows)",
+            f"{laps(share(default, 'drift_ideal'))}; without σ-modification and switching",
+            f"(`{r['commands']['drift']}`) {laps(share(bare, 'drift_bare_ideal'))}; that run:",
+            f"{_outcome(bare or None)}. ‖ΔK‖ at each lap's end, for comparison: defaults",
+            f"{', '.join(f'{v:.4f}' for v in default.get('gain_norm_per_lap') or [])}; σ = 0",
+            f"{', '.join(f'{v:.4f}' for v in bare.get('gain_norm_per_lap') or [])}.", ""]
 
 
 def _section_speed(r: dict) -> list[str]:
