@@ -574,7 +574,8 @@ def _section_sensors(r: dict) -> list[str]:
             f"{tick['other']:.1f} µs).", "",
             "`beyond-noise`, the noise's share of EMRAC's adapted state gain in each lap it",
             "completed, ‖ΔK̄ − ΔK̄ideal‖ × 10³ (the lap's mean ΔK against the same controller's",
-            f"on ideal sensors, `{r['commands']['drift_ideal']}` and the same with σ = 0; see",
+            f"on ideal sensors, `{r['commands'].get('drift_ideal', 'not measured yet')}` and "
+            "the same with σ = 0; see",
             "docs/sensors.md): with the defaults (the compare rows)",
             f"{laps(share(default, 'drift_ideal'))}; without σ-modification and switching",
             f"(`{r['commands']['drift']}`) {laps(share(bare, 'drift_bare_ideal'))}; that run:",

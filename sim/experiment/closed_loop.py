@@ -415,7 +415,7 @@ def tick_parts(exp: Experiment, meas: Measurement, controller: Controller | None
         sample, truth = sensors.sample, Truth()
         qacc = memoryview(plant.data.qacc)
         dof = int(plant.model.joint("chassis").dofadr[0])
-        measured_row = sensors.row
+        readings_now = sensors.readings  # the suite writes each tick's into this one
         est_step = estimator.step if estimator is not None else None
         with_nees = estimator is not None and hasattr(estimator, "covariance") and \
             len(getattr(estimator, "state", ())) == len(STATE)
@@ -517,8 +517,10 @@ def tick_parts(exp: Experiment, meas: Measurement, controller: Controller | None
             bias_est = float(state[6]) if state is not None and len(state) > 6 else math.nan
             if with_nees:  # the NEES is computed from these after the run, all at once
                 covariances += memoryview(estimator.covariance)  # (+= on the array: numpy's)
-        sensing_rows += pack_sensing(*measured_row(), true_ax, *truth.wheel_speeds, bias,
-                                     *est, bias_est, math.nan)
+        r = readings_now  # Sensors.row's columns, without its call and tuple
+        sensing_rows += pack_sensing(r.yaw_rate, r.ax, r.ay, r.x, r.y, r.yaw, *r.wheel_speeds,
+                                     r.steering, true_ax, *truth.wheel_speeds, bias, *est,
+                                     bias_est, math.nan)
 
     def judge(k: int) -> str | None:
         nonlocal slow_since
