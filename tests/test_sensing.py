@@ -386,7 +386,7 @@ def test_without_sigma_modification_emracs_gains_drift_on_noisy_measurements():
         return noisy, noise_share_per_lap(noisy["gain_per_lap"], clean["gain_per_lap"])
 
     default, held = share()
-    drifting, grown = share(*bare)
+    _, grown = share(*bare)  # its status: it may spin (the drift); its laps say how far
     assert default["status"] == "finished" and len(held) == 7
     assert len(grown) >= 6  # the laps it completed before the drift spun the car
     grown, held = grown[1:], held[1:]  # lap 1: the warm-up
