@@ -63,8 +63,10 @@ class Experiment:
     # sensors read as the truth, the default) runs without either.
     sensing: bool = False
     estimator: Any = None
-    # the estimator's covariance each tick of the last run (float64 bytes), for its NEES
-    covariances: list[bytes] = field(default_factory=list)
+    # the estimator's covariance each tick of the last run (float64, row after row), for
+    # its NEES: one buffer, appended to in place (a bytes object a tick, joined after the
+    # run, cost about 5 µs a tick, most of it in the join's first touch of that memory)
+    covariances: bytearray = field(default_factory=bytearray)
 
     @property
     def settings(self) -> Settings:
@@ -419,11 +421,11 @@ def tick_parts(exp: Experiment, meas: Measurement, controller: Controller | None
         sample, truth = sensors.sample, Truth()
         qacc = memoryview(plant.data.qacc)
         dof = int(plant.model.joint("chassis").dofadr[0])
-        measured_row = sensors.row
+        readings_now = sensors.readings  # the suite writes each tick's into this one
         est_step = estimator.step if estimator is not None else None
         with_nees = estimator is not None and hasattr(estimator, "covariance") and \
             len(getattr(estimator, "state", ())) == len(STATE)
-        covariances: list[bytes] = exp.covariances
+        covariances = exp.covariances
         covariances.clear()
     tick = 0
     est = (0.0,) * 6
@@ -515,7 +517,7 @@ def tick_parts(exp: Experiment, meas: Measurement, controller: Controller | None
         return True
 
     def record_sensing() -> None:
-        nonlocal sensing_rows
+        nonlocal sensing_rows, covariances
         bias = sensors.gyro_bias
         if est_step is None:
             bias_est = bias
@@ -523,9 +525,11 @@ def tick_parts(exp: Experiment, meas: Measurement, controller: Controller | None
             state = getattr(estimator, "state", None)
             bias_est = float(state[6]) if state is not None and len(state) > 6 else math.nan
             if with_nees:  # the NEES is computed from these after the run, all at once
-                covariances.append(estimator.covariance.tobytes())
-        sensing_rows += pack_sensing(*measured_row(), true_ax, *truth.wheel_speeds, bias,
-                                     *est, bias_est, math.nan)
+                covariances += memoryview(estimator.covariance)  # (+= on the array: numpy's)
+        r = readings_now  # Sensors.row's columns, without its call and tuple
+        sensing_rows += pack_sensing(r.yaw_rate, r.ax, r.ay, r.x, r.y, r.yaw, *r.wheel_speeds,
+                                     r.steering, true_ax, *truth.wheel_speeds, bias, *est,
+                                     bias_est, math.nan)
 
     def judge(k: int) -> str | None:
         nonlocal slow_since
@@ -750,7 +754,8 @@ def run(exp: Experiment, progress: bool = False, max_ticks: int | None = None,
     period = exp.settings.simulation.control_period
     trace = Trace.from_buffers(end.scalar_rows, end.ctrl_rows, shapes, end.tyre_rows,
                                end.sensing_rows)
-    if trace.sensing is not None and len(exp.covariances) == trace.ticks:
+    if trace.sensing is not None and \
+            len(exp.covariances) == trace.ticks * len(STATE) ** 2 * 8:
         trace.sensing[:, SENSING.index("nees")] = nees_of(trace, exp.covariances)
     trace.meta = {"scenario": exp.scenario.name, "track": exp.track.name,
                   "controller": exp.controller_name, "control_period": period}
