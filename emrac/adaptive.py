@@ -9,10 +9,10 @@
 α, β and αN are weighted by w ∈ [0, 1], the share of the lateral acceleration the linear
 model predicts that the car delivers (``linear_weight``): adaptation acts where the plant
 behaves like the model it was derived for, and leaks back to the design where the tyres
-have left their linear range, or where the car delivers far more than the model predicts
-(docs/emrac.md, "Where the model holds"). Above ``normalised_speed`` vn the rates are
-scaled by ‖Ce(vn)‖/‖Ce(vx)‖: the error output grows with speed, and with it the law's
-effective rate.
+have left their linear range (docs/emrac.md, "Where the model holds"). The switching
+action's weight also closes where the car delivers far more than the model predicts.
+Above ``normalised_speed`` vn the rates are scaled by ‖Ce(vn)‖/‖Ce(vx)‖: the error output
+grows with speed, and with it the law's effective rate.
 
 The nominal design (K0, KR0, Am, Bm, Ce) is scheduled on speed, and the integral gains
 adapt their deviation from it (ΔK = KI − K0(vx)), so σ-modification leaks that deviation
@@ -53,10 +53,14 @@ class AdaptationGains:
     the model's prediction at the measured slip angles, both low-passed over
     ``linear_share_window`` (s) and judged where |⟨ay,lin⟩| ≥ ``linear_share_min_accel``
     (m/s²); w rises linearly from 0 at ρ = ``linear_share_low`` to 1 at
-    ``linear_share_high``. ``linear_share_high`` = 0 turns the weighting off (w = 1). Above
-    the model, w falls back linearly from 1 at ρ = ``linear_share_falloff`` to 0 at
-    ``linear_share_ceiling`` (0: no upper side): a car that delivers far more than the model
-    is as far from it as one that delivers far less.
+    ``linear_share_high``. ``linear_share_high`` = 0 turns the weighting off (w = 1).
+
+    The switching action's weight wN = min(w, wu): above the model, wu falls linearly from
+    1 at ρ = ``switching_share_falloff`` to 0 at ``switching_share_ceiling`` (0: wN = w). A
+    car that delivers far more than the model predicts answers the steering far more
+    strongly than the model; the switching action, a high gain on the sign of ye tuned on
+    the model's loop, then excites its yaw mode, while the integral law is what adapts the
+    gains to such a car (docs/emrac.md, "Where the model holds").
 
     Normalised adaptation: above ``normalised_speed`` (m/s) the rates α, β and αN are
     scaled by ‖Ce(vn)‖/‖Ce(vx)‖, so the effective rate of the law stays at its value at vn
@@ -91,11 +95,13 @@ class AdaptationGains:
     linear_share_min_accel: float = field(default=0.5, metadata={
         "doc": "below this predicted lateral acceleration w is held", "unit": "m/s²",
         "range": "[0, 100]"})
-    linear_share_falloff: float = field(default=1.6, metadata={
-        "doc": "above the model: w falls from 1 at this share ρ (the car delivering more "
-               "lateral acceleration than the model predicts)", "range": "[0, 10]"})
-    linear_share_ceiling: float = field(default=1.8, metadata={
-        "doc": "w is 0 from this share ρ on (0: no upper side)", "range": "[0, 10]"})
+    switching_share_falloff: float = field(default=1.6, metadata={
+        "doc": "above the model: the switching action's weight falls from 1 at this share "
+               "ρ (the car delivering more lateral acceleration than the model predicts)",
+        "range": "[0, 10]"})
+    switching_share_ceiling: float = field(default=1.8, metadata={
+        "doc": "the switching action's weight is 0 from this share ρ on, and its gain "
+               "leaks away (0: it has the weight w of the other gains)", "range": "[0, 10]"})
     normalised_speed: float = field(default=26.0, metadata={
         "doc": "above this speed the adaptation rates are scaled by ‖Ce(vn)‖/‖Ce(vx)‖, "
                "holding the law's effective rate while Ce grows with speed (0: off)",
@@ -114,14 +120,14 @@ class AdaptationGains:
                                  "linear_share_high = 0: no weighting)")
             if self.linear_share_window <= 0:
                 raise ValueError("linear_share_window must be > 0 s")
-            if self.linear_share_ceiling > 0 and not (
-                    self.linear_share_high < self.linear_share_falloff
-                    < self.linear_share_ceiling):
-                raise ValueError(f"linear_share_ceiling {self.linear_share_ceiling:g} must be "
-                                 f"above linear_share_falloff {self.linear_share_falloff:g}, "
-                                 f"and that above linear_share_high "
-                                 f"{self.linear_share_high:g} (or set linear_share_ceiling "
-                                 "= 0: no upper side)")
+            if self.switching_share_ceiling > 0 and not (
+                    self.linear_share_high < self.switching_share_falloff
+                    < self.switching_share_ceiling):
+                raise ValueError(f"switching_share_ceiling {self.switching_share_ceiling:g} "
+                                 "must be above switching_share_falloff "
+                                 f"{self.switching_share_falloff:g}, and that above "
+                                 f"linear_share_high {self.linear_share_high:g} (or set "
+                                 "switching_share_ceiling = 0: no upper side)")
 
 
 def _record_shapes(n: int) -> dict[str, tuple[int, ...]]:
@@ -239,7 +245,7 @@ class Emrac:
         self._cf_m = p.cf / p.mass
         self._cr_m = p.cr / p.mass
         self._share_decay = math.exp(-T / g.linear_share_window) if self._weighted else 0.0
-        self._ceiling = g.linear_share_ceiling if self._weighted else 0.0
+        self._ceiling = g.switching_share_ceiling if self._weighted else 0.0
 
     # -- interface -----------------------------------------------------------------------
     def reset(self) -> None:
@@ -260,6 +266,7 @@ class Emrac:
         self._ay_mean = self._ay_lin_mean = 0.0  # ⟨ay⟩ and ⟨ay,lin⟩
         self.linear_share = 1.0
         self.linear_weight = 1.0
+        self.switching_weight = 1.0  # wN
         self.record_row = [0.0] * record_width(self._shapes)
 
     def step(self, m: Measurement) -> float:
@@ -278,8 +285,11 @@ class Emrac:
         xe = list(map(sub, xm, x))
         ye = sum(map(mul, Ce, xe))
         w = self._linear_weight(m) if self._weighted else 1.0
-        # The adaptation's error: weighted, and normalised above vn (norm is 1 below it).
+        # The adaptation's error: weighted, and normalised above vn (norm is 1 below it);
+        # the switching action's with its own weight wN (= w below the upper side).
         wye = w * ye * norm
+        wn = self.switching_weight
+        wnye = wye if wn == w else wn * ye * norm
         dk = self._dk
         if self.adapt and vx >= g.freeze_speed and not self.saturated:
             leak, c = self._leak, self._rate * wye
@@ -290,7 +300,7 @@ class Emrac:
             dkr = self.delta_reference_gain * leak + c * kappa
             b = kr_bound
             self.delta_reference_gain = b if dkr > b else (-b if dkr < -b else dkr)
-            kn = self.switching_gain * self._switch_leak + self._switch_rate * abs(wye)
+            kn = self.switching_gain * self._switch_leak + self._switch_rate * abs(wnye)
             kn_max = g.switching_gain_max
             self.switching_gain = 0.0 if kn < 0.0 else (kn_max if kn > kn_max else kn)
         else:
@@ -335,9 +345,12 @@ class Emrac:
             return self.linear_weight
         rho = self.linear_share = self._ay_mean / lin
         w = (rho - g.linear_share_low) / (g.linear_share_high - g.linear_share_low)
-        if self._ceiling > 0 and rho > g.linear_share_falloff:
-            w = (self._ceiling - rho) / (self._ceiling - g.linear_share_falloff)
         self.linear_weight = w = 0.0 if w < 0.0 else (1.0 if w > 1.0 else w)
+        wn = w
+        if self._ceiling > 0 and rho > g.switching_share_falloff:
+            wu = (self._ceiling - rho) / (self._ceiling - g.switching_share_falloff)
+            wn = 0.0 if wu < 0.0 else (wu if wu < w else w)
+        self.switching_weight = wn
         return w
 
     def _lattice_index(self, vx: float) -> int:

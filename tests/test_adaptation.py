@@ -192,32 +192,34 @@ STIFFER = dataclasses.replace(NOMINAL, cornering_stiffness_front=2.0 * 140e3,
                               cornering_stiffness_rear=2.0 * 140e3)
 
 
-def test_the_linear_weight_closes_where_the_car_delivers_far_more_than_the_model():
+def test_the_switching_action_closes_where_the_car_delivers_far_more_than_the_model():
     """Tyres twice as stiff as the model's deliver about twice its lateral acceleration
-    (ρ ≈ 2): past ``linear_share_ceiling`` the weight is 0 in the corners and the gains
-    stay at the design, where the weight without its upper side (w = 1 for ρ ≥ 0.9)
-    moves them."""
+    (ρ ≈ 2): past ``switching_share_ceiling`` the switching action's weight is 0 in the
+    corners and its gain leaks to 0, where without the upper side it adapts; the integral
+    law keeps adapting (w = 1) and moves the gains as much either way."""
     kappa, length = corner_profile(repeats=2)
 
     def drive(gains):
         ctrl = Emrac(NOMINAL, gains=gains)
-        return simulate(ctrl, STIFFER, _planner(), kappa, length / 15.0,
-                        transport_delay_ticks=3)
+        run = simulate(ctrl, STIFFER, _planner(), kappa, length / 15.0,
+                       transport_delay_ticks=3)
+        return ctrl, run
 
-    closed = drive(AdaptationGains())
+    ctrl, closed = drive(AdaptationGains())
     judged = np.abs(closed.records["linear_share"] - 1.0) > 1e-12
     assert judged.mean() > 0.3
     share = closed.records["linear_share"][judged]
     assert 1.8 < np.median(share) < 2.2, np.median(share)
-    assert np.mean(closed.records["linear_weight"][judged] == 0.0) > 0.9
-    assert closed.records["KN"][-len(share) // 2:].max() < 1e-6  # leaked away, held at 0
-    open_ = drive(AdaptationGains(linear_share_ceiling=0.0))
-    assert open_.records["linear_weight"].min() == 1.0
+    assert np.all(closed.records["linear_weight"][judged] == 1.0)  # α and β adapt
+    assert ctrl.switching_weight == 0.0
+    _, open_ = drive(AdaptationGains(switching_share_ceiling=0.0))
     # Over the second corner: the first corner's entry moved them before ρ was judged.
     half = len(closed.records["delta_K"]) // 2
+    assert closed.records["KN"][half:].max() < 1e-6  # leaked away, held at 0
+    assert open_.records["KN"][half:].max() > 1e-4
     weighted = np.abs(closed.records["delta_K"][half:]).max()
     unweighted = np.abs(open_.records["delta_K"][half:]).max()
-    assert weighted < 0.2 * unweighted, (weighted, unweighted)
+    assert 0.8 < weighted / unweighted < 1.25, (weighted, unweighted)
 
 
 def test_above_the_normalised_speed_the_rates_are_scaled_by_the_error_outputs_norm():
@@ -252,7 +254,8 @@ def test_above_the_normalised_speed_the_rates_are_scaled_by_the_error_outputs_no
 def test_where_the_car_is_stiffer_than_its_model_or_fast_emrac_does_no_worse_than_lqr(
         scenario):
     """Tyres twice as stiff as the model's (LKY 2), and Brands Hatch at up to 40 m/s with
-    all of μ·g: the law without its upper weight, or without normalisation, spun in these;
+    all of μ·g: the law without the switching action's upper weight, or without
+    normalisation, spun in these;
     EMRAC finishes within 5 % of its design's ηxt RMS."""
     emrac = sim.run(scenario)
     lqr = sim.run(scenario, controller="lqr")

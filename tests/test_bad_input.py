@@ -69,8 +69,8 @@ SCENARIO_CASES = [
     ("adaptation", "linear_share_low", "0.95",
      ["adaptation.linear_share_low", "must be below linear_share_high 0.9"]),
     ("adaptation", "linear_share_window", "0.0", ["adaptation.linear_share_window", "(0, 100] s"]),
-    ("adaptation", "linear_share_ceiling", "1.5",
-     ["adaptation.linear_share_ceiling", "must be above linear_share_falloff 1.6"]),
+    ("adaptation", "switching_share_ceiling", "1.5",
+     ["adaptation.switching_share_ceiling", "must be above switching_share_falloff 1.6"]),
 ]
 
 
