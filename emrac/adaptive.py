@@ -120,14 +120,16 @@ class AdaptationGains:
                                  "linear_share_high = 0: no weighting)")
             if self.linear_share_window <= 0:
                 raise ValueError("linear_share_window must be > 0 s")
-            if self.switching_share_ceiling > 0 and not (
-                    self.linear_share_high < self.switching_share_falloff
-                    < self.switching_share_ceiling):
-                raise ValueError(f"switching_share_ceiling {self.switching_share_ceiling:g} "
-                                 "must be above switching_share_falloff "
-                                 f"{self.switching_share_falloff:g}, and that above "
-                                 f"linear_share_high {self.linear_share_high:g} (or set "
-                                 "switching_share_ceiling = 0: no upper side)")
+            if self.switching_share_ceiling > 0:  # each message names the key out of order
+                if not self.linear_share_high < self.switching_share_falloff:
+                    raise ValueError(f"switching_share_falloff {self.switching_share_falloff:g}"
+                                     f" must be above linear_share_high "
+                                     f"{self.linear_share_high:g} (or set "
+                                     "switching_share_ceiling = 0: no upper side)")
+                if not self.switching_share_falloff < self.switching_share_ceiling:
+                    raise ValueError(f"switching_share_ceiling {self.switching_share_ceiling:g}"
+                                     " must be above switching_share_falloff "
+                                     f"{self.switching_share_falloff:g} (or 0: no upper side)")
 
 
 def _record_shapes(n: int) -> dict[str, tuple[int, ...]]:

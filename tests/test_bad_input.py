@@ -71,6 +71,9 @@ SCENARIO_CASES = [
     ("adaptation", "linear_share_window", "0.0", ["adaptation.linear_share_window", "(0, 100] s"]),
     ("adaptation", "switching_share_ceiling", "1.5",
      ["adaptation.switching_share_ceiling", "must be above switching_share_falloff 1.6"]),
+    ("adaptation", "switching_share_falloff", "0.85",
+     ["adaptation.switching_share_falloff", "must be above linear_share_high 0.9"]),
+    ("lookahead", "direction", '"ahead"', ["lookahead.direction", "rear-axle"]),
 ]
 
 

@@ -423,8 +423,14 @@ def tick_parts(exp: Experiment, meas: Measurement, controller: Controller | None
         dof = int(plant.model.joint("chassis").dofadr[0])
         readings_now = sensors.readings  # the suite writes each tick's into this one
         est_step = estimator.step if estimator is not None else None
+        n_state = len(STATE)
         with_nees = estimator is not None and hasattr(estimator, "covariance") and \
-            len(getattr(estimator, "state", ())) == len(STATE)
+            len(getattr(estimator, "state", ())) == n_state and \
+            np.shape(estimator.covariance) == (n_state, n_state)
+        # The EKF's own covariance is appended as it lies in memory; a user's estimator's
+        # (any layout or dtype) as float64 rows.
+        raw_covariance = with_nees and isinstance(estimator.covariance, np.ndarray) and \
+            estimator.covariance.dtype == np.float64 and estimator.covariance.flags.c_contiguous
         covariances = exp.covariances
         covariances.clear()
     tick = 0
@@ -525,7 +531,11 @@ def tick_parts(exp: Experiment, meas: Measurement, controller: Controller | None
             state = getattr(estimator, "state", None)
             bias_est = float(state[6]) if state is not None and len(state) > 6 else math.nan
             if with_nees:  # the NEES is computed from these after the run, all at once
-                covariances += memoryview(estimator.covariance)  # (+= on the array: numpy's)
+                if raw_covariance:  # bytearray's extend, in place
+                    covariances += memoryview(estimator.covariance)
+                else:
+                    covariances += np.ascontiguousarray(estimator.covariance,
+                                                        dtype=np.float64).tobytes()
         r = readings_now  # Sensors.row's columns, without its call and tuple
         sensing_rows += pack_sensing(r.yaw_rate, r.ax, r.ay, r.x, r.y, r.yaw, *r.wheel_speeds,
                                      r.steering, true_ax, *truth.wheel_speeds, bias, *est,

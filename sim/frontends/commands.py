@@ -221,6 +221,13 @@ def cmd_report(args) -> int:
 
         for folder in folders:  # refuse a missing run before two minutes of experiments
             SavedRun.load(folder)
+        for folder, option in ((EXPERIMENTS_FOLDER, "--experiments"), (out, "--out")):
+            try:  # and an unwritable output folder too
+                folder.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                raise InputError(option, f"cannot create {folder} ({exc.strerror or exc})") \
+                    from None
+            check_writable(folder / "index.md", option)
         try:
             run_experiments(EXPERIMENTS_FOLDER, progress=lambda text: print(
                 f"emrac-sim: {text}", file=sys.stderr, flush=True))

@@ -11,9 +11,9 @@ the difference deciding a claim can be read off their traces:
 - ``rear-axle``: the look-ahead point along the rear axle's velocity vector instead of
   the body axis (``lookahead.direction``);
 - ``velocity``: the look-ahead point along the CG's velocity vector;
-- ``stiff-tyres-lqr``: the plant rung that halves the rear slip angle (the tyre file's
-  LKY = 2: both axles twice as stiff, the same grip), driven by LQR; its tyre file is
-  written beside the runs.
+- ``stiff-tyres-lqr``: the plant rung that halves the rear slip angle (the shipped
+  ``beyond-stiff-tyres``: the tyre file's LKY = 2, both axles twice as stiff, the same
+  grip), driven by LQR like the ``lqr`` run it is compared with.
 
 ``run_experiments`` drives them into ``runs/claims/<name>/`` (``metrics.json`` and
 ``trace.parquet``, as ``emrac-sim run`` writes them); ``read_experiments`` reads them back
@@ -34,7 +34,6 @@ import numpy as np
 from emrac import LookAheadPlanner
 from sim.experiment.closed_loop import Experiment, run
 from sim.experiment.metrics import compute_metrics
-from sim.experiment.output import atomic_write
 from sim.experiment.saving import write_outputs
 from sim.experiment.scenario import load_scenario
 from tracks import InputError
@@ -58,8 +57,8 @@ NOMINAL_MASS = 1600.0  # kg: the car, and the shipped model's mass
 HEAVY_MODEL = 1.5  # the controller's mass × this: a model mismatch adaptation can work on
 HEAVIER_MODEL = 2.0  # where the mismatch outweighs the corners (LQR spins there)
 # The plant rung that halves the rear slip angle: both axles twice as stiff, the same
-# grip. LQR drives it: EMRAC loses to its design on a car stiffer than its model (issue 32,
-# part 1), which is not what this rung asks.
+# grip (the beyond-stiff-tyres scenario's tyre file). LQR drives it and its shipped-tyre
+# twin, so the plant is the only difference: no adaptation moves either run's gains.
 STIFF_TYRES = 2.0
 
 
@@ -72,7 +71,6 @@ class ClaimRun:
     changes: str
     overrides: dict = field(default_factory=dict)
     scenario: str = "gaydon"
-    tyre_stiffness: float = 1.0  # the plant's .tir LKY (cornering stiffness factor)
 
 
 def _heavy(scale: float) -> dict:
@@ -96,7 +94,8 @@ EXPERIMENTS = (
     ClaimRun("velocity", "the look-ahead point along the CG's velocity "
              "(`lookahead.direction = \"velocity\"`)", {"lookahead.direction": "velocity"}),
     ClaimRun("stiff-tyres-lqr", f"the plant's tyres {STIFF_TYRES:g}× as stiff (.tir LKY; "
-             "same grip), no adaptation", {"controller": "lqr"}, tyre_stiffness=STIFF_TYRES),
+             "same grip: `beyond-stiff-tyres`), no adaptation", {"controller": "lqr"},
+             scenario="beyond-stiff-tyres"),
 )
 
 
@@ -112,28 +111,8 @@ class ExperimentRun:
     lookahead_distance: Callable[[np.ndarray], np.ndarray]
 
 
-def tyre_file(root: Path, stiffness: float) -> Path:
-    """The shipped tyre file with LKY = ``stiffness``, written into ``root`` (beside the
-    runs that use it) when it is not there."""
-    path = (root / f"tyres-lky{stiffness:g}.tir").resolve()
-    if not path.is_file():
-        shipped = Path(__file__).resolve().parents[2] / "models" / "passenger_car.tir"
-        lines = shipped.read_text(encoding="utf-8").splitlines()
-        changed = [f"LKY = {stiffness!r}  $ cornering stiffness (claims' experiment)"
-                   if line.split("=")[0].strip() == "LKY" else line for line in lines]
-        if changed == lines:
-            raise InputError(shipped, "no LKY line to change")
-        path.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write(path, lambda tmp: tmp.write_text("\n".join(changed) + "\n",
-                                                      encoding="utf-8"))
-    return path
-
-
-def _scenario(spec: ClaimRun, root: Path):
-    overrides = dict(spec.overrides)
-    if spec.tyre_stiffness != 1.0:
-        overrides["tyres.params_file"] = str(tyre_file(root, spec.tyre_stiffness))
-    return load_scenario(spec.scenario, overrides)
+def _scenario(spec: ClaimRun):
+    return load_scenario(spec.scenario, spec.overrides)
 
 
 def run_experiments(root: Path = EXPERIMENTS_FOLDER,
@@ -143,7 +122,7 @@ def run_experiments(root: Path = EXPERIMENTS_FOLDER,
     for spec in EXPERIMENTS:
         if progress is not None:
             progress(f"claims' experiment {spec.name}: {spec.changes}")
-        result = run(Experiment.build(_scenario(spec, root)))
+        result = run(Experiment.build(_scenario(spec)))
         if result.status == "interrupted":
             raise KeyboardInterrupt
         folder = root / spec.name
@@ -164,13 +143,9 @@ def read_experiments(root: Path = EXPERIMENTS_FOLDER) -> dict[str, ExperimentRun
     out = {}
     for spec in EXPERIMENTS:
         saved = SavedRun.load(root / spec.name)
-        st = _scenario(spec, root).settings
+        st = _scenario(spec).settings
         planner = LookAheadPlanner(st.lookahead, st.nominal_model.lr, 1.0)
-        law = st.lookahead
-
-        def dla(vx: np.ndarray, lr: float = planner.lr, law=law) -> np.ndarray:
-            return lr + np.clip(law.time * np.abs(vx), law.minimum, law.maximum)
-
+        dla = np.vectorize(planner.lookahead_distance, otypes=[float])  # the planner's own
         out[spec.name] = ExperimentRun(spec, saved.columns, saved.period,
                                        saved.metrics["status"], planner.lr, dla)
     return out

@@ -4,6 +4,7 @@ from saved runs. It reads run folders (``metrics.json`` and ``trace.parquet``, a
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -292,7 +293,12 @@ def report(folders: list[Path], out: Path,
     cases = {n: by_name[n].columns for n in ROBUSTNESS_CASES} if have_cases else None
     if explained is not None:
         figure_claims(explained, target("claims_experiments.png"))
-    table = explain(claims(main.columns, main.period, cases), explained, cases)
+    table = claims(main.columns, main.period, cases)
+    if main.name == "gaydon":
+        table = explain(table, explained, cases)
+    else:  # the experiments vary gaydon: their figures say nothing of another run
+        table = [replace(c, decides="the claims' experiments vary `gaydon`: a report on "
+                         "`runs/gaydon` gives it") for c in table]
     index = out / "index.md"
     text = _index(runs, main, [p.name for p in written], table, have_cases,
                   explained, experiments)
