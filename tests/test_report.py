@@ -43,7 +43,10 @@ def test_the_robustness_recording_is_at_most_1_3_single_runs(robustness_runs, tm
     assert 1.0 < ratio <= 1.3, ratio
 
 
-def test_report_writes_the_five_figures_and_the_index(robustness_runs, capsys):
+def test_report_writes_the_five_figures_and_the_index(robustness_runs, capsys, monkeypatch):
+    # in a folder without runs/claims/: the claims' experiments of an earlier
+    # `report --experiments` in the project's folder must not leak in
+    monkeypatch.chdir(robustness_runs)
     runs = robustness_runs / "runs"
     out = robustness_runs / "report"
     assert main(["report", str(runs / "gaydon"), str(runs / "gaydon-no-actuator"),
