@@ -380,17 +380,21 @@ def test_a_missing_table_is_said_as_missing(tmp_path, capsys):
 
 # -- Ctrl-C while the program starts: from the first line of sim/__init__.py ----------------
 
+# A real SIGINT, sent from the first import sim/__init__.py makes after installing its
+# handler: prepended to each program below.
+SIGINT_AT_SIM_IMPORT = ("import builtins, os, signal, sys\n"
+                        "real = builtins.__import__\n"
+                        "def hook(name, *args, **kwargs):\n"
+                        "    if name == 'importlib' and "
+                        "sys._getframe(1).f_globals.get('__name__') == 'sim':\n"
+                        "        os.kill(os.getpid(), signal.SIGINT)\n"
+                        "    return real(name, *args, **kwargs)\n"
+                        "builtins.__import__ = hook\n")
+
+
 def test_ctrl_c_while_sim_itself_imports_is_one_line(tmp_path):
-    # A real SIGINT, sent from the first import sim/__init__.py makes after installing
-    # its handler (a Ctrl-C there gave a traceback).
-    code = ("import builtins, os, signal, sys\n"
-            "sys.argv = ['emrac-sim', 'run']\n"
-            "real = builtins.__import__\n"
-            "def hook(name, *args, **kwargs):\n"
-            "    if name == 'importlib' and sys._getframe(1).f_globals.get('__name__') == 'sim':\n"
-            "        os.kill(os.getpid(), signal.SIGINT)\n"
-            "    return real(name, *args, **kwargs)\n"
-            "builtins.__import__ = hook\n"
+    # (a Ctrl-C there gave a traceback)
+    code = (SIGINT_AT_SIM_IMPORT + "sys.argv = ['emrac-sim', 'run']\n"
             "import sim.__main__ as entry\n"
             "sys.exit(entry.main())\n")
     out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
@@ -402,13 +406,7 @@ def test_ctrl_c_while_sim_itself_imports_is_one_line(tmp_path):
 
 def test_ctrl_c_while_a_library_imports_sim_reaches_it(tmp_path):
     # Not the command line: the importer gets its KeyboardInterrupt, as from any import.
-    code = ("import builtins, os, signal, sys\n"
-            "real = builtins.__import__\n"
-            "def hook(name, *args, **kwargs):\n"
-            "    if name == 'importlib' and sys._getframe(1).f_globals.get('__name__') == 'sim':\n"
-            "        os.kill(os.getpid(), signal.SIGINT)\n"
-            "    return real(name, *args, **kwargs)\n"
-            "builtins.__import__ = hook\n"
+    code = (SIGINT_AT_SIM_IMPORT +
             "try:\n"
             "    import sim\n"
             "except KeyboardInterrupt:\n"
