@@ -144,3 +144,17 @@ def test_the_robustness_claim_compares_the_cases():
     cases["gaydon-slow-actuator"] = dict(c, steer_applied=c["steer_applied"] * 1.2)
     differs = [x for x in claims(c, 0.01, cases) if "actuator cases" in x.claim][0]
     assert differs.holds is False and "20.0 % of its peak" in differs.measured
+
+
+def test_report_experiments_refuses_an_unwritable_out_before_any_run(robustness_runs,
+                                                                    capsys, monkeypatch):
+    # --out under a file: refused in one line before two minutes of experiments, and no
+    # runs/claims/ folder made for them
+    monkeypatch.chdir(robustness_runs)
+    blocker = robustness_runs / "not-a-folder"
+    blocker.write_text("")
+    assert main(["report", str(robustness_runs / "runs" / "gaydon"), "--experiments",
+                 "--out", str(blocker / "report")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("emrac-sim: error: --out: cannot create"), err
+    assert not (robustness_runs / "runs" / "claims").exists()

@@ -221,7 +221,7 @@ def cmd_report(args) -> int:
 
         for folder in folders:  # refuse a missing run before two minutes of experiments
             SavedRun.load(folder)
-        for folder, option in ((EXPERIMENTS_FOLDER, "--experiments"), (out, "--out")):
+        for folder, option in ((out, "--out"), (EXPERIMENTS_FOLDER, "--experiments")):
             try:  # and an unwritable output folder too
                 folder.mkdir(parents=True, exist_ok=True)
             except OSError as exc:
