@@ -1,9 +1,9 @@
 """Builds the compiled parts: the tyre, a MuJoCo engine plugin (``sim/physics/tyre/mf_tyre.c``)
-against the headers and library that the mujoco-core wheel ships, and two plain Python
-extensions for the closed loop's tick, the projector's walks (``tracks/_projection.c``),
-the car's state reader (``sim/physics/_state.c``), the EKF's arithmetic
-(``sim/sensing/_ekf.c``) and the sensors' tick (``sim/sensing/_suite.c``). Everything else
-is in pyproject.toml.
+against the headers and library that the mujoco-core wheel ships, and plain Python
+extensions for the closed loop's tick: the projector's walks (``tracks/_projection.c``),
+EMRAC's tick (``emrac/_law.c``), the car's state reader (``sim/physics/_state.c``), the
+EKF's arithmetic (``sim/sensing/_ekf.c``) and the sensors' tick (``sim/sensing/_suite.c``).
+Everything else is in pyproject.toml.
 """
 
 import os
@@ -32,7 +32,7 @@ PLUGIN = "sim.physics.tyre.libmf_tyre"
 
 class BuildExtensions(build_ext):
     """The plugin is a plain shared library (no Python module), linked against the mujoco
-    wheel's library: MuJoCo loads it with ``mj_loadPluginLibrary``. The other two are
+    wheel's library: MuJoCo loads it with ``mj_loadPluginLibrary``. The others are
     ordinary Python extensions."""
 
     def get_ext_filename(self, fullname: str) -> str:
@@ -58,14 +58,16 @@ class BuildExtensions(build_ext):
             sys.exit(f"emrac-testbed: building {ext.name} failed: {exc}")
 
 
-# No floating-point contraction: the projector's walks and the state reader must equal the
-# Python expressions they replaced, bit for bit.
+# No floating-point contraction: the compiled parts must equal the Python expressions they
+# replaced, bit for bit.
 FLAGS = ["-O2", "-std=c99", "-Wall", "-ffp-contract=off"]
 
 setup(
     ext_modules=[Extension(PLUGIN, sources=["sim/physics/tyre/mf_tyre.c"],
                            extra_compile_args=FLAGS, libraries=["m"]),
                  Extension("tracks._projection", sources=["tracks/_projection.c"],
+                           extra_compile_args=FLAGS, libraries=["m"]),
+                 Extension("emrac._law", sources=["emrac/_law.c"],
                            extra_compile_args=FLAGS, libraries=["m"]),
                  Extension("sim.physics._state", sources=["sim/physics/_state.c"],
                            extra_compile_args=FLAGS, libraries=["m"]),

@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from . import recording
+from . import _law, recording
 from .design import DesignSchedule, DesignWeights, cached_schedule
 from .interface import Measurement, RecordLayout, record_slices, record_width
 from .model import PathStates, VehicleParams, saturate_steering
@@ -156,12 +156,17 @@ def _propagate(phi: list, gamma: list, xm: list, kappa: float, n: int) -> list:
     return [sum(map(mul, phi[r * n:(r + 1) * n], xm)) + gamma[r] * kappa for r in range(n)]
 
 
+# The state the compiled tick keeps, read through ``Emrac.__getattr__``.
+_COMPILED_STATE = frozenset({
+    "ye", "u", "delta_reference_gain", "reference_gain", "switching_gain", "switching",
+    "reference_curvature", "saturated", "linear_share", "linear_weight", "switching_weight"})
+
 LATTICE_STEP = 0.01  # m/s between the rows a controller tick looks up
 
 
 @lru_cache(maxsize=8)  # a lattice is ≈5 MB of floats
 def _lattice(sch: DesignSchedule, gain_bound: float,
-             normalised_speed: float = 0.0) -> tuple[list[tuple], np.ndarray]:
+             normalised_speed: float = 0.0) -> tuple[list[tuple], np.ndarray, np.ndarray]:
     """The schedule's packed rows extended with the gain bounds b|K0| and b|KR0|
     (interpolated from the grid's bounds: an upper envelope of b|K0(vx)|), then
     interpolated linearly onto a lattice ``LATTICE_STEP`` apart: a tick takes the nearest
@@ -171,7 +176,8 @@ def _lattice(sch: DesignSchedule, gain_bound: float,
     Returns each row split into plain-float parts for the tick (K0, KR0, Ce, Φ row-major,
     Γ, the ΔK bounds, the ΔKR bound and the rates' normalisation ‖Ce(vn)‖/‖Ce‖, exactly 1
     at and below vn = ``normalised_speed`` or everywhere when it is 0), and the bound
-    columns as an array (rows × n + 1) for checking a whole trace. Cached: several
+    columns as an array (rows × n + 1) for checking a whole trace, and the whole lattice
+    as one float64 array in the parts' order, for the compiled tick. Cached: several
     controllers of one run set share it, read-only."""
     speeds, n = sch.speeds, sch.n
     if not np.allclose(np.diff(speeds), speeds[1] - speeds[0]):
@@ -197,14 +203,19 @@ def _lattice(sch: DesignSchedule, gain_bound: float,
                                                       strict=True)]
     bounds = lattice[:, w:].copy()
     bounds.flags.writeable = False
-    return rows, bounds
+    packed = np.ascontiguousarray(np.column_stack([lattice, scale]))
+    packed.flags.writeable = False
+    return rows, bounds, packed
 
 
 class Emrac:
     """EMRAC steering controller behind the shared ``Controller`` interface.
 
-    A tick works on plain Python floats: with five states, numpy's per-call overhead
-    would cost more than the arithmetic. The vectors are exposed as arrays for
+    A tick works on plain Python floats (``_step_python``): with five states, numpy's
+    per-call overhead would cost more than the arithmetic. ``compiled`` (the default) runs
+    the same tick in C instead (``emrac/_law.c``: the same operations in the same order,
+    so the same commands bit for bit, at a fraction of the cost in the closed loop); its
+    state is then read from the compiled tick. The vectors are exposed as arrays for
     inspection.
     """
 
@@ -213,13 +224,14 @@ class Emrac:
 
     def __init__(self, params: VehicleParams, period: float = 0.01,
                  gains: AdaptationGains | None = None, weights: DesignWeights | None = None,
-                 adapt: bool = True):
+                 adapt: bool = True, compiled: bool = True):
         if not period > 0:
             raise ValueError(f"the controller period must be positive, got {period}")
         self.params, self.period = params, period
         self.gains = gains or AdaptationGains()
         self.weights = weights or DesignWeights()
         self.adapt = adapt
+        self.compiled = compiled
         self.schedule: DesignSchedule = cached_schedule(params, period, self.weights)
         self.n = params.state_size
         self._shapes = _record_shapes(self.n)
@@ -229,7 +241,7 @@ class Emrac:
 
     def _prepare_tables(self) -> None:
         sch, g = self.schedule, self.gains
-        self._rows, self._bounds = _lattice(sch, g.gain_bound, g.normalised_speed)
+        self._rows, self._bounds, packed = _lattice(sch, g.gain_bound, g.normalised_speed)
         self._v0, self._inv_step = float(sch.speeds[0]), 1.0 / LATTICE_STEP
         self._last = len(self._rows) - 1
         T = self.period
@@ -248,9 +260,30 @@ class Emrac:
         self._cr_m = p.cr / p.mass
         self._share_decay = math.exp(-T / g.linear_share_window) if self._weighted else 0.0
         self._ceiling = g.switching_share_ceiling if self._weighted else 0.0
+        # The compiled tick, on the same lattice and constants (not for a subclass that
+        # changes the Python tick: it would not run).
+        self._tick = None
+        if self.compiled and type(self)._step_python is Emrac._step_python and \
+                type(self)._linear_weight is Emrac._linear_weight:
+            self._tick = _law.Tick(packed, self.n, self._law_constants())
+
+    def _law_constants(self) -> tuple[float, ...]:
+        """The compiled tick's constants, in ``emrac/_law.c``'s order."""
+        g, p, states = self.gains, self.params, self._states
+        return (self._v0, self._inv_step, self.period, self._leak, self._rate,
+                self._switch_leak, self._switch_rate, self._beta, self._limit,
+                self._max_step, g.freeze_speed, g.switching_gain_max, g.switching_width,
+                float(self.adapt), float(self._weighted), self._cf_m, self._cr_m,
+                self._share_decay, self._ceiling, p.lf, p.lr, g.linear_share_min_accel,
+                g.linear_share_low, g.linear_share_high, g.switching_share_falloff,
+                float(states._measured_steering), states._decay)
 
     # -- interface -----------------------------------------------------------------------
     def reset(self) -> None:
+        self.record_row = [0.0] * record_width(self._shapes)
+        if self._tick is not None:  # the state is the compiled tick's (``__getattr__``)
+            self._tick.reset()
+            return
         n = self.n
         self._states.reset()
         self._xm = [0.0] * n
@@ -269,9 +302,40 @@ class Emrac:
         self.linear_share = 1.0
         self.linear_weight = 1.0
         self.switching_weight = 1.0  # wN
-        self.record_row = [0.0] * record_width(self._shapes)
 
     def step(self, m: Measurement) -> float:
+        tick = self._tick
+        if tick is None:
+            return self._step_python(m)
+        u = tick.step(m.vx, m.vy, m.yaw_rate, m.steering, m.reference_curvature)
+        self.record_row = tick.row
+        return u
+
+    def __getattr__(self, name: str) -> Any:
+        """The compiled tick's state (ye, u, the gains, ρ, w, …) under the names the
+        Python tick keeps it by."""
+        tick = self.__dict__.get("_tick")
+        if tick is not None and name in _COMPILED_STATE:
+            return getattr(tick, name)
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    def __getstate__(self) -> dict:  # the compiled tick is rebuilt, its state carried
+        state = self.__dict__.copy()
+        tick = state.pop("_tick", None)
+        if tick is not None:
+            state["_tick_state"] = tick.state()
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        saved = state.pop("_tick_state", None)
+        self.__dict__.update(state)
+        self._tick = None
+        if saved is not None:
+            self._prepare_tables()
+            self._tick.load(saved)
+
+    def _step_python(self, m: Measurement) -> float:
+        """The tick, in Python: the law as written in the module's docstring."""
         g, n = self.gains, self.n
         vx = m.vx
         # The scheduled design at this speed.
@@ -384,21 +448,21 @@ class Emrac:
     @property
     def x(self) -> np.ndarray:
         """x = [vy, rz, ηe, Δψ, δa] as used at the last tick."""
-        return np.array(self._states.x)
+        return np.array(self._states.x if self._tick is None else self._tick.x)
 
     @property
     def xm(self) -> np.ndarray:
         """The reference model's state for the next tick."""
-        return np.array(self._xm)
+        return np.array(self._xm if self._tick is None else self._tick.xm)
 
     @property
     def delta_gain(self) -> np.ndarray:
         """ΔK = KI − K0(vx), the adapted deviation of the state gains."""
-        return np.array(self._dk)
+        return np.array(self._dk if self._tick is None else self._tick.delta_gain)
 
     @property
     def K(self) -> np.ndarray:
-        return np.array(self._K)
+        return np.array(self._K if self._tick is None else self._tick.K)
 
     def bounds_along(self, vx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The element-wise bounds on ΔK (ticks × n) and ΔKR (ticks) at the speeds ``vx``:
