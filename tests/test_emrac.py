@@ -9,7 +9,7 @@ import sys
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from linear_plant import corner_profile, simulate
 
@@ -301,3 +301,112 @@ def test_gains_stay_within_the_bounds_of_the_current_speed_while_saturated():
         ctrl.step(m)
         assert ctrl.saturated
         assert ctrl.gains_within_bounds(float(vx)), vx
+
+
+# -- the compiled tick (emrac/_law.c) against the Python one ---------------------------------
+
+def _bits(values) -> bytes:
+    """Exact float bits (−0.0 and NaN included), for comparing two ticks' outputs."""
+    return np.asarray(values, dtype=np.float64).tobytes()
+
+
+def _state_of(ctrl: Emrac) -> bytes:
+    scalars = [getattr(ctrl, name) for name in (
+        "ye", "u", "delta_reference_gain", "reference_gain", "switching_gain", "switching",
+        "reference_curvature", "linear_share", "linear_weight", "switching_weight")]
+    return _bits([*scalars, float(ctrl.saturated), *ctrl.x, *ctrl.xm, *ctrl.K,
+                  *ctrl.delta_gain])
+
+
+# vx, vy, rz, δ, κref: slow and fast, mostly within the rate limit (saturation freezes
+# the adaptation), now and then beyond it
+_TICK = st.tuples(st.floats(-2.0, 40.0), st.floats(-0.5, 0.5), st.floats(-0.3, 0.3),
+                  st.floats(-0.08, 0.08), st.one_of(st.floats(-0.01, 0.01),
+                                                    st.floats(-0.3, 0.3)))
+
+
+@settings(deadline=None, max_examples=150)  # the first design per actuator takes a while
+@given(st.lists(_TICK, min_size=1, max_size=60),
+       st.sampled_from(["lag", "pade", "none"]), st.booleans(),
+       st.sampled_from([(0.8, 0.9, 1.6, 1.8), (0.8, 0.9, 1.6, 0.0), (0.0, 0.0, 1.6, 1.8)]),
+       st.floats(0.0, 1e4), st.floats(0.0, 40.0))
+def test_the_compiled_tick_is_the_python_tick_bit_for_bit(ticks, actuator, adapt, shares,
+                                                           alpha, vn):
+    """Any measurements (slow, saturating, swerving), any actuator model, adaptation on or
+    off, the weighting and its upper side on or off, any rate and normalisation: the same
+    command, record row and state each tick."""
+    low, high, falloff, ceiling = shares
+    params = dataclasses.replace(NOMINAL, actuator_model=actuator,
+                                 actuator_time_constant=0.0 if actuator == "none" else 0.1)
+    gains = emrac.AdaptationGains(alpha=alpha, switching_rate=alpha * 0.02,
+                                  linear_share_low=low, linear_share_high=high,
+                                  switching_share_falloff=falloff,
+                                  switching_share_ceiling=ceiling, normalised_speed=vn,
+                                  linear_share_min_accel=0.01)
+    compiled = Emrac(params, gains=gains, adapt=adapt)
+    python = Emrac(params, gains=gains, adapt=adapt, compiled=False)
+    assert compiled._tick is not None and python._tick is None
+    m = emrac.Measurement()
+    # each tick repeated: a steady stretch lets the command catch up and the gains move
+    for vx, vy, r, steering, kappa in [t for t in ticks for _ in range(10)]:
+        m.vx, m.vy, m.yaw_rate, m.steering, m.reference_curvature = vx, vy, r, steering, kappa
+        assert _bits([compiled.step(m)]) == _bits([python.step(m)])
+        assert _bits(compiled.record_row) == _bits(python.record_row)
+        assert _state_of(compiled) == _state_of(python)
+    compiled.reset()
+    python.reset()
+    assert _state_of(compiled) == _state_of(python)
+
+
+@pytest.mark.parametrize("stiffness", [0.5, 2.0])
+def test_the_compiled_tick_follows_a_plant_off_the_model_as_the_python_tick_does(stiffness):
+    """A linear plant half as stiff (w below 1) and twice as stiff (ρ past the switching
+    action's ceiling) as the model: the same records, bit for bit."""
+    from linear_plant import simulate
+
+    plant = dataclasses.replace(NOMINAL,
+                                cornering_stiffness_front=stiffness * 140e3,
+                                cornering_stiffness_rear=stiffness * 140e3)
+    kappa, length = corner_profile(repeats=1)
+    runs = [simulate(Emrac(NOMINAL, compiled=compiled), plant, planner_for(NOMINAL), kappa,
+                     length / 15.0, transport_delay_ticks=3) for compiled in (True, False)]
+    share = runs[1].records["linear_share"]
+    assert (share.min() < 0.85) if stiffness < 1 else (share.max() > 1.8)  # the branch hit
+    for name, values in runs[1].records.items():
+        assert _bits(runs[0].records[name]) == _bits(values), name
+
+
+def test_the_compiled_tick_drives_the_car_as_the_python_tick_does():
+    """On the car at its limit (the linear-share weight and saturation at work): the same
+    trace, bit for bit."""
+    from sim.experiment.closed_loop import Experiment, run
+    from sim.experiment.scenario import load_scenario
+
+    traces = []
+    for compiled in (True, False):
+        exp = Experiment.build(load_scenario("gaydon-limit"))
+        if not compiled:
+            exp.controller = Emrac(exp.controller.params, exp.controller.period,
+                                   exp.controller.gains, exp.controller.weights,
+                                   compiled=False)
+        assert (exp.controller._tick is not None) == compiled
+        trace = run(exp, max_ticks=3000).trace
+        traces.append(trace.scalars[:trace.ticks].tobytes() +
+                      trace.controller_rows[:trace.ticks].tobytes())
+    assert traces[0] == traces[1]
+
+
+def test_a_compiled_controller_pickles_mid_run_and_goes_on_alike():
+    import pickle
+
+    ctrl = Emrac(NOMINAL)
+    m = emrac.Measurement(vx=15.0, vy=0.02, yaw_rate=0.01, steering=0.005,
+                          reference_curvature=0.004)
+    for _ in range(200):
+        ctrl.step(m)
+    copy = pickle.loads(pickle.dumps(ctrl))
+    assert copy._tick is not None and _state_of(copy) == _state_of(ctrl)
+    m.reference_curvature = -0.01
+    for _ in range(50):
+        assert _bits([copy.step(m)]) == _bits([ctrl.step(m)])
+    assert _state_of(copy) == _state_of(ctrl)
