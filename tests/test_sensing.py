@@ -197,6 +197,74 @@ def test_the_compiled_prediction_is_the_single_track_model_bit_for_bit(vx, vy_dy
         assert P.tobytes() == P_ref.tobytes() and pose == tuple(z_ref[3:6].tolist())
 
 
+class _ReferenceStep:
+    """The filter's tick as it was written in Python before it moved to C (on the module's
+    compiled prediction and update, which the tests above check on their own)."""
+
+    def __init__(self, ekf):
+        from sim.sensing._ekf import single_track, update
+
+        self.ekf, self.history, self.ticks = ekf, [], 0
+        self.predict, self.update = single_track, update
+
+    def step(self, r):
+        e, z, P = self.ekf, self.ekf.state, self.ekf.covariance
+        wrap = lambda a: (a + math.pi) % (2.0 * math.pi) - math.pi  # noqa: E731
+        self.history.append(self.predict(z, P, e._F, e.Q, e._params, r.steering, r.ax))
+        if r.imu_new:
+            self.update(P, z, 2, 6, r.yaw_rate - (z[2] + z[6]), e.r_gyro)
+        if r.wheels_new:
+            w = r.wheel_speeds
+            vx_wheels = (w[0] + w[1] + w[2] + w[3]) * 0.25 * e.wheel_radius
+            self.update(P, z, 0, -1, vx_wheels - z[0], e.r_wheels)
+        if r.position_new:
+            lag = int(round(r.position_age / e.period))
+            past = self.history[-1 - lag] if lag < len(self.history) else self.history[0]
+            self.update(P, z, 3, -1, r.x - past[0], e.r_position)
+            self.update(P, z, 4, -1, r.y - past[1], e.r_position)
+            self.update(P, z, 5, -1, wrap(r.yaw - past[2]), e.r_heading)
+            z[5] = wrap(z[5])
+            keep = 2 * lag + 2
+            if len(self.history) > keep:
+                del self.history[:-keep]
+        self.ticks += 1
+        if self.ticks % 64 == 0:
+            P += P.T
+            P *= 0.5
+        return tuple(z.tolist()[:6])
+
+
+@pytest.mark.parametrize("scenario, overrides", [
+    ("gaydon-sensors", []), ("gaydon-gnss", []),
+    ("gaydon-gnss", ["sensors.localisation_latency=0.3"])])
+def test_the_compiled_filter_step_is_the_python_step_bit_for_bit(scenario, overrides):
+    """A run's own readings (RTK at 50 ms, GNSS at 100 ms latency, and at 300 ms: older
+    than the sample period, so the ring must reach back past the last sample; the wheels
+    a tick or two late) through the compiled step and through the Python it replaced: the
+    same estimate, state and covariance every tick."""
+    import copy
+
+    exp = Experiment.build(load_scenario(scenario, overrides))
+    readings, step = [], exp.estimator.step
+
+    def keeping(r):
+        readings.append(copy.copy(r))
+        return step(r)
+
+    exp.estimator.step = keeping
+    run(exp, max_ticks=700)
+    assert sum(r.position_new for r in readings) >= 60
+    compiled = Experiment.build(load_scenario(scenario, overrides)).estimator
+    python = Experiment.build(load_scenario(scenario, overrides)).estimator
+    compiled.reset(readings[0])
+    python.reset(readings[0])
+    reference = _ReferenceStep(python)
+    for r in readings:
+        assert compiled.step(r) == reference.step(r)
+        assert compiled.state.tobytes() == python.state.tobytes()
+        assert compiled.covariance.tobytes() == python.covariance.tobytes()
+
+
 def test_the_filter_pickles_and_copies_with_its_compiled_part_rebound():
     """An experiment's estimator survives pickling and deep copies (its compiled filter
     bound to the copy's own arrays): the copy steps on as the original does."""

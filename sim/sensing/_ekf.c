@@ -4,8 +4,10 @@
  * predict(P, F, Q): P ← F·P·Fᵀ + Q; update(P, z, i, j, innovation, variance): the scalar
  * update by a measurement of z[i] (+ z[j] when j ≥ 0); single_track(z, P, F, Q, params,
  * delta, ax): the whole prediction of the single-track filter (state, Jacobian,
- * covariance); Filter(z, P, F, Q, params): bound to the arrays once, its tick() that and
- * the tick's gyro and wheel-speed updates, its update() the scalar update. The arrays are n × n and n float64, C-contiguous, changed in place.
+ * covariance); Filter(z, P, F, Q, params, noise): bound to the arrays once, its step()
+ * one control tick of the filter (``SingleTrackEkf.step``: the prediction, the updates,
+ * the delayed localisation's ring). The arrays are n × n and n float64, C-contiguous,
+ * changed in place.
  * Every expression keeps the operations and their order of the Python it replaced
  * (compiled without contraction): the filter's estimates are bit for bit the same.
  */
@@ -210,83 +212,206 @@ static PyObject *single_track(PyObject *self, PyObject *args) {
     return pose;
 }
 
+/* The measurement noise and the wheel radius, in ``noise``'s order. */
+enum { WHEEL_RADIUS, R_GYRO, R_WHEELS, R_POSITION, R_HEADING, NNOISE };
+
 /* A filter bound to its arrays (z, P, F, Q, params) once: a tick's call then takes no
- * buffers, which cost more than the arithmetic on these small arrays. */
+ * buffers, which cost more than the arithmetic on these small arrays. The ring holds the
+ * predicted poses (X, Y, ψ) of the last ticks, oldest first, for the delayed
+ * localisation's innovations. */
 typedef struct {
     PyObject_HEAD
     Views v;
     int open;
+    double noise[NNOISE];
+    double *ring;
+    Py_ssize_t start, count, cap;
+    long long ticks;
 } Filter;
 
 static int Filter_init(Filter *self, PyObject *args, PyObject *kwds) {
     PyObject *zo, *po, *fo, *qo, *paro;
-    if (!PyArg_ParseTuple(args, "OOOOO", &zo, &po, &fo, &qo, &paro)) return -1;
+    double *k = self->noise;
+    if (!PyArg_ParseTuple(args, "OOOOO(ddddd)", &zo, &po, &fo, &qo, &paro, &k[0], &k[1],
+                          &k[2], &k[3], &k[4]))
+        return -1;
     if (self->open) { close_views(&self->v); self->open = 0; }
     if (open_views(&self->v, zo, po, fo, qo, paro) < 0) return -1;
     self->open = 1;
+    self->start = self->count = 0;
+    self->ticks = 0;
     return 0;
 }
 
 static void Filter_dealloc(Filter *self) {
     if (self->open) close_views(&self->v);
+    PyMem_Free(self->ring);
     Py_TYPE(self)->tp_free((PyObject *)self);
 }
 
-static int doubles(PyObject *const *args, Py_ssize_t nargs, Py_ssize_t want, double *out,
-                   const char *what) {
-    if (nargs != want) {
-        PyErr_Format(PyExc_TypeError, "%s takes %zd arguments (%zd given)", what, want,
-                     nargs);
-        return -1;
+/* The ring's i-th pose from the oldest. */
+static double *ring_at(Filter *f, Py_ssize_t i) {
+    return f->ring + 3 * ((f->start + i) % f->cap);
+}
+
+static int ring_append(Filter *f, const double *pose) {
+    if (f->count == f->cap) {  /* full: double it, oldest first again */
+        Py_ssize_t cap = f->cap ? 2 * f->cap : 64;
+        double *ring = PyMem_Malloc(sizeof(double) * 3 * cap);
+        if (ring == NULL) { PyErr_NoMemory(); return -1; }
+        for (Py_ssize_t i = 0; i < f->count; i++) memcpy(ring + 3 * i, ring_at(f, i), 24);
+        PyMem_Free(f->ring);
+        f->ring = ring;
+        f->cap = cap;
+        f->start = 0;
     }
-    for (Py_ssize_t k = 0; k < nargs; k++) {
-        out[k] = PyFloat_AsDouble(args[k]);
-        if (out[k] == -1.0 && PyErr_Occurred()) return -1;
-    }
+    memcpy(f->ring + 3 * ((f->start + f->count) % f->cap), pose, 24);
+    f->count++;
     return 0;
 }
 
-/* tick(delta, ax, imu_new, gyro, r_gyro, wheels_new, vx_wheels, r_wheels) -> (X, Y, ψ):
- * the prediction, then the gyro's update (r + b) when imu_new, then the wheel speeds'
- * mean's (vx) when wheels_new (flags read as numbers); returns the predicted pose. */
-static PyObject *Filter_tick(Filter *self, PyObject *const *args, Py_ssize_t nargs) {
-    double a[8];
-    if (!self->open) return PyErr_Format(PyExc_ValueError, "the filter has no arrays");
-    if (doubles(args, nargs, 8, a, "tick") < 0) return NULL;
-    double *z = self->v.z.buf, *P = self->v.P.buf;
-    predict_single_track(z, P, self->v.F.buf, self->v.Q.buf, self->v.par.buf, a[0], a[1]);
-    PyObject *pose = Py_BuildValue("(ddd)", z[3], z[4], z[5]);
-    if (a[2] != 0.0) scalar_update(P, z, N_STATE, 2, 6, a[3] - (z[2] + z[6]), a[4]);
-    if (a[5] != 0.0) scalar_update(P, z, N_STATE, 0, -1, a[6] - z[0], a[7]);
-    return pose;
+/* The readings' fields a step reads, by name. */
+enum { R_WHEELS_NEW, R_WHEEL_SPEEDS, R_STEERING, R_AX, R_IMU_NEW, R_YAW_RATE,
+       R_POSITION_NEW, R_POSITION_AGE, R_X, R_Y, R_YAW, NREAD };
+static const char *READ_TEXT[NREAD] = {
+    "wheels_new", "wheel_speeds", "steering", "ax", "imu_new", "yaw_rate", "position_new",
+    "position_age", "x", "y", "yaw"};
+static PyObject *read_names[NREAD];
+
+static int read_double(PyObject *r, int field, double *out) {
+    PyObject *value = PyObject_GetAttr(r, read_names[field]);
+    if (value == NULL) return -1;
+    *out = PyFloat_AsDouble(value);
+    Py_DECREF(value);
+    return (*out == -1.0 && PyErr_Occurred()) ? -1 : 0;
 }
 
-/* update(i, j, innovation, variance): the scalar update of ``update`` on the bound arrays. */
-static PyObject *Filter_update(Filter *self, PyObject *const *args, Py_ssize_t nargs) {
-    double a[2];
+static int read_flag(PyObject *r, int field, int *out) {
+    PyObject *value = PyObject_GetAttr(r, read_names[field]);
+    if (value == NULL) return -1;
+    *out = PyObject_IsTrue(value);
+    Py_DECREF(value);
+    return *out < 0 ? -1 : 0;
+}
+
+/* step(readings) -> (vx, vy, r, X, Y, ψ): one control tick of the filter
+ * (``SingleTrackEkf.step``): the prediction, the gyro's update (r + b) where a sample
+ * arrived, the wheel speeds' mean's (vx) where theirs did, and where a localisation
+ * sample arrived its three updates, each innovation taken against the predicted pose of
+ * the tick it was sampled at (``position_age`` old, from the ring), then ψ wrapped and
+ * the ring cut to what the next sample can reach back to; every 64 ticks P is made
+ * symmetric again, (P + Pᵀ)·½ (rounding makes it drift, slowly). */
+static PyObject *Filter_step(Filter *self, PyObject *r) {
     if (!self->open) return PyErr_Format(PyExc_ValueError, "the filter has no arrays");
-    if (nargs != 4) return PyErr_Format(PyExc_TypeError, "update takes 4 arguments");
-    Py_ssize_t i = PyLong_AsSsize_t(args[0]), j = PyLong_AsSsize_t(args[1]);
-    if ((i == -1 || j == -1) && PyErr_Occurred()) return NULL;
-    if (doubles(args + 2, 2, 2, a, "update") < 0) return NULL;
-    if (i < 0 || i >= N_STATE || j >= N_STATE)
-        return PyErr_Format(PyExc_ValueError, "i and j index the state (0..%d)", N_STATE - 1);
-    scalar_update(self->v.P.buf, self->v.z.buf, N_STATE, i, j, a[0], a[1]);
+    int wheels_new, imu_new, position_new;
+    double steering, ax, gyro, vx_wheels = 0.0;
+    if (read_flag(r, R_WHEELS_NEW, &wheels_new) < 0 || read_flag(r, R_IMU_NEW, &imu_new) < 0
+        || read_flag(r, R_POSITION_NEW, &position_new) < 0 ||
+        read_double(r, R_STEERING, &steering) < 0 || read_double(r, R_AX, &ax) < 0 ||
+        read_double(r, R_YAW_RATE, &gyro) < 0)
+        return NULL;
+    const double *k = self->noise;
+    if (wheels_new) {
+        PyObject *w = PyObject_GetAttr(r, read_names[R_WHEEL_SPEEDS]);
+        if (w == NULL) return NULL;
+        PyObject *seq = PySequence_Fast(w, "wheel_speeds must be a sequence of 4");
+        Py_DECREF(w);
+        if (seq == NULL) return NULL;
+        if (PySequence_Fast_GET_SIZE(seq) != 4) {
+            Py_DECREF(seq);
+            return PyErr_Format(PyExc_ValueError, "wheel_speeds must hold 4 values");
+        }
+        double sum = 0.0;
+        for (int i = 0; i < 4; i++) {
+            double v = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(seq, i));
+            if (v == -1.0 && PyErr_Occurred()) { Py_DECREF(seq); return NULL; }
+            sum = i == 0 ? v : sum + v;
+        }
+        Py_DECREF(seq);
+        vx_wheels = sum * 0.25 * k[WHEEL_RADIUS];
+    }
+    double *z = self->v.z.buf, *P = self->v.P.buf;
+    predict_single_track(z, P, self->v.F.buf, self->v.Q.buf, self->v.par.buf, steering, ax);
+    if (ring_append(self, z + 3) < 0) return NULL;
+    if (imu_new) scalar_update(P, z, N_STATE, 2, 6, gyro - (z[2] + z[6]), k[R_GYRO]);
+    if (wheels_new) scalar_update(P, z, N_STATE, 0, -1, vx_wheels - z[0], k[R_WHEELS]);
+    if (position_new) {
+        double age, x, y, yaw;
+        if (read_double(r, R_POSITION_AGE, &age) < 0 || read_double(r, R_X, &x) < 0 ||
+            read_double(r, R_Y, &y) < 0 || read_double(r, R_YAW, &yaw) < 0)
+            return NULL;
+        double ticks = nearbyint(age / ((const double *)self->v.par.buf)[T_]);
+        Py_ssize_t lag = ticks > 0.0 ? (Py_ssize_t)ticks : 0;
+        const double *past = ring_at(self, lag < self->count ? self->count - 1 - lag : 0);
+        double px = past[0], py = past[1], ppsi = past[2];
+        scalar_update(P, z, N_STATE, 3, -1, x - px, k[R_POSITION]);
+        scalar_update(P, z, N_STATE, 4, -1, y - py, k[R_POSITION]);
+        scalar_update(P, z, N_STATE, 5, -1, wrap(yaw - ppsi), k[R_HEADING]);
+        z[5] = wrap(z[5]);
+        Py_ssize_t keep = 2 * lag + 2;
+        if (self->count > keep) {
+            self->start = (self->start + self->count - keep) % self->cap;
+            self->count = keep;
+        }
+    }
+    if (++self->ticks % 64 == 0) {
+        const Py_ssize_t n = N_STATE;
+        for (Py_ssize_t i = 0; i < n; i++)
+            for (Py_ssize_t j = i; j < n; j++) {
+                double sym = (P[i * n + j] + P[j * n + i]) * 0.5;
+                P[i * n + j] = P[j * n + i] = sym;
+            }
+    }
+    return Py_BuildValue("(dddddd)", z[0], z[1], z[2], z[3], z[4], z[5]);
+}
+
+/* ring() -> (ticks, [(X, Y, ψ), ...]) and load_ring(ticks, poses): the step's own state,
+ * for a copy of the filter. */
+static PyObject *Filter_ring(Filter *self, PyObject *unused) {
+    PyObject *poses = PyList_New(self->count);
+    if (poses == NULL) return NULL;
+    for (Py_ssize_t i = 0; i < self->count; i++) {
+        const double *p = ring_at(self, i);
+        PyObject *pose = Py_BuildValue("(ddd)", p[0], p[1], p[2]);
+        if (pose == NULL) { Py_DECREF(poses); return NULL; }
+        PyList_SET_ITEM(poses, i, pose);
+    }
+    return Py_BuildValue("(LN)", self->ticks, poses);
+}
+
+static PyObject *Filter_load_ring(Filter *self, PyObject *args) {
+    long long ticks;
+    PyObject *poses;
+    if (!PyArg_ParseTuple(args, "LO", &ticks, &poses)) return NULL;
+    PyObject *seq = PySequence_Fast(poses, "poses must be a sequence");
+    if (seq == NULL) return NULL;
+    self->start = self->count = 0;
+    for (Py_ssize_t i = 0; i < PySequence_Fast_GET_SIZE(seq); i++) {
+        double pose[3];
+        if (!PyArg_ParseTuple(PySequence_Fast_GET_ITEM(seq, i), "ddd", &pose[0], &pose[1],
+                              &pose[2]) || ring_append(self, pose) < 0) {
+            Py_DECREF(seq);
+            return NULL;
+        }
+    }
+    Py_DECREF(seq);
+    self->ticks = ticks;
     Py_RETURN_NONE;
 }
 
 static PyMethodDef Filter_methods[] = {
-    {"tick", (PyCFunction)(void (*)(void))Filter_tick, METH_FASTCALL,
-     "tick(delta, ax, imu_new, gyro, r_gyro, wheels_new, vx_wheels, r_wheels) -> (X, Y, "
-     "psi): the prediction and the gyro's and wheel speeds' updates where new"},
-    {"update", (PyCFunction)(void (*)(void))Filter_update, METH_FASTCALL,
-     "update(i, j, innovation, variance): a scalar update by z[i] (+ z[j] when j >= 0)"},
+    {"step", (PyCFunction)Filter_step, METH_O,
+     "step(readings) -> (vx, vy, r, X, Y, psi): one control tick of the filter"},
+    {"ring", (PyCFunction)Filter_ring, METH_NOARGS,
+     "ring() -> (ticks, poses): the step's state (its tick count and ring of poses)"},
+    {"load_ring", (PyCFunction)Filter_load_ring, METH_VARARGS,
+     "load_ring(ticks, poses): restore what ring() returned"},
     {NULL, NULL, 0, NULL}};
 
 static PyTypeObject FilterType = {
     PyVarObject_HEAD_INIT(NULL, 0)
     .tp_name = "sim.sensing._ekf.Filter",
-    .tp_doc = "Filter(z, P, F, Q, params): the single-track EKF's arithmetic on these arrays "
+    .tp_doc = "Filter(z, P, F, Q, params, noise): the single-track EKF's arithmetic on these arrays "
               "(7, 7x7, 7x7, 7x7 and 9 float64, changed in place)",
     .tp_basicsize = sizeof(Filter),
     .tp_flags = Py_TPFLAGS_DEFAULT,
@@ -311,6 +436,8 @@ static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_ekf",
                                     methods};
 
 PyMODINIT_FUNC PyInit__ekf(void) {
+    for (int i = 0; i < NREAD; i++)
+        if ((read_names[i] = PyUnicode_InternFromString(READ_TEXT[i])) == NULL) return NULL;
     if (PyType_Ready(&FilterType) < 0) return NULL;
     PyObject *m = PyModule_Create(&module);
     if (m == NULL) return NULL;

@@ -69,10 +69,6 @@ class EstimatorSettings:
         return self.mode == "truth"
 
 
-def _wrap(angle: float) -> float:
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
-
-
 class SingleTrackEkf:
     """An extended Kalman filter on the nominal single-track model.
 
@@ -130,8 +126,6 @@ class SingleTrackEkf:
         # the model's constants as _ekf.single_track reads them (the last: vy_dynamics)
         self._params = np.array([period, self.m, self.Iz, self.lf, self.lr, self.Cf,
                                  self.Cr, MIN_SPEED, 1.0])
-        self._history: list[tuple[float, float, float]] = []
-        self._ticks = 0
         self._bind()
 
     @property
@@ -147,62 +141,45 @@ class SingleTrackEkf:
         vx = sum(r.wheel_speeds) * 0.25 * self.wheel_radius
         self.state = np.array([vx, 0.0, r.yaw_rate, r.x, r.y, r.yaw, 0.0])
         self.covariance = self.P0.copy()
-        self._history = []
-        self._ticks = 0
         self._bind()
 
     def _bind(self) -> None:
-        """The compiled filter on today's arrays (reset makes new ones). Its ``tick``: z ←
-        f(z, δ, ax) (Euler; the model of the class docstring written out), F its Jacobian,
-        P ← F·P·Fᵀ + Q, then the tick's gyro and wheel-speed updates; its ``update(i, j,
-        ν, R)``: the scalar update by a measurement of z[i] (+ z[j] when j ≥ 0): with
-        Ph = P·hᵀ, s = h·Ph + R, the gain Ph/s; z += gain·ν, P −= gain·Phᵀ."""
-        self._filter = _Filter(self.state, self.covariance, self._F, self.Q, self._params)
-        self._tick, self._update_bound = self._filter.tick, self._filter.update
+        """The compiled filter (``_ekf.Filter``) on today's arrays (reset makes new ones),
+        with an empty ring of past poses."""
+        self._filter = _Filter(self.state, self.covariance, self._F, self.Q, self._params,
+                               (self.wheel_radius, self.r_gyro, self.r_wheels,
+                                self.r_position, self.r_heading))
+        self._step = self._filter.step
 
-    def __getstate__(self) -> dict:  # the compiled filter is rebound, not pickled
+    def __getstate__(self) -> dict:  # the compiled filter is rebound, its ring carried
         state = self.__dict__.copy()
-        for name in ("_filter", "_tick", "_update_bound"):
-            state.pop(name, None)
+        state.pop("_step", None)
+        state["_filter"] = state["_filter"].ring()
         return state
 
     def __setstate__(self, state: dict) -> None:
+        ring = state.pop("_filter")
         self.__dict__.update(state)
         self._bind()
+        self._filter.load_ring(*ring)
 
     def step(self, r: Readings) -> tuple[float, float, float, float, float, float]:
-        z = self.state
-        history = self._history
-        # the prediction, the gyro's update (r + b) and the wheel speeds' mean's (vx) in
-        # one C call (``_ekf.Filter.tick``); the predicted pose joins the ring
-        if r.wheels_new:
-            w = r.wheel_speeds
-            vx_wheels = (w[0] + w[1] + w[2] + w[3]) * 0.25 * self.wheel_radius
-        else:
-            vx_wheels = 0.0
-        history.append(self._tick(r.steering, r.ax, r.imu_new, r.yaw_rate, self.r_gyro,
-                                  r.wheels_new, vx_wheels, self.r_wheels))
-        if r.position_new:
-            lag = int(round(r.position_age / self.period))
-            past = history[-1 - lag] if lag < len(history) else history[0]
-            update = self._update_bound
-            update(3, -1, r.x - past[0], self.r_position)
-            update(4, -1, r.y - past[1], self.r_position)
-            update(5, -1, _wrap(r.yaw - past[2]), self.r_heading)
-            z[5] = _wrap(z[5])
-            # the ring need only reach back to the oldest sample still to come
-            keep = 2 * lag + 2
-            if len(history) > keep:
-                del history[:-keep]
-        self._ticks += 1
-        if self._ticks % 64 == 0:  # rounding makes P drift from symmetric, slowly
-            P = self.covariance
-            P += P.T
-            P *= 0.5
-        # plain floats: numpy scalars would make every later sum (planner, controller)
-        # numpy's, the same values at several times the cost
-        vx, vy, yaw_rate, x, y, yaw, _ = z.tolist()
-        return vx, vy, yaw_rate, x, y, yaw
+        """One control tick, in C (``_ekf.Filter.step``), in this order:
+
+        - the prediction: z ← f(z, δ, ax) by Euler (the model of the class docstring
+          written out), F its Jacobian, P ← F·P·Fᵀ + Q; the predicted pose joins a ring;
+        - where a gyro sample arrived, its update (r + b); where wheel speeds did, the
+          update by their mean (vx, with the rolling radius);
+        - where a localisation sample arrived, the updates of X, Y and ψ, each innovation
+          against the ring's pose ``position_age`` ago; then ψ is wrapped to [−π, π) and
+          the ring cut to the 2·lag + 2 poses the next sample can reach back to;
+        - every 64 ticks P ← (P + Pᵀ)/2 (rounding makes it drift from symmetric, slowly).
+
+        Each scalar update by a measurement of z[i] (+ z[j]), with Ph = P·hᵀ and s = h·Ph
+        + R: the gain Ph/s; z += gain·ν, P −= gain·Phᵀ. Returns the estimate as plain
+        floats (numpy scalars would make every later sum numpy's, at several times the
+        cost)."""
+        return self._step(r)
 
 
 def nees_of(trace, covariances: bytes | bytearray) -> np.ndarray:
