@@ -39,7 +39,9 @@ def benchmark(scenario: str = "gaydon", ticks: int = 5000, repeats: int = 3,
     ``repeats`` times after an untimed warm-up. Rates are medians over the repeats; the
     ratios are medians of the same quotients taken within each repeat (measurements
     seconds apart share the machine's state, so these are steadier than quotients of
-    medians).
+    medians). Each repeat times the raw stepping just before and just after its closed
+    loop and takes their mean: on a shared machine whose speed drifts over seconds, a raw
+    timing on one side only made the ratio swing by ±0.1 from one repeat to the next.
 
     The recording overhead is the time spent writing the recording over the loop time of
     the same run: the loop itself does not know whether it is recorded (every run keeps
@@ -75,12 +77,13 @@ def benchmark(scenario: str = "gaydon", ticks: int = 5000, repeats: int = 3,
     with tempfile.TemporaryDirectory() as tmp:
         # Warm-up: the design schedule's cache and the recorder's first-use set-up.
         write_recording(Path(tmp) / "warm-up.rrd", [(sc.name, run(exp, max_ticks=10))])
+        ran_ticks = run(exp, max_ticks=ticks).trace.ticks  # how far a run gets
         for _ in range(repeats):
+            before = _raw(exp, ran_ticks, nstep)
             t0 = time.perf_counter()
             result = run(exp, max_ticks=ticks)
             closed.append(time.perf_counter() - t0)
-            ran_ticks = result.trace.ticks
-            raw.append(_raw(exp, ran_ticks, nstep))
+            raw.append(0.5 * (before + _raw(exp, ran_ticks, nstep)))
             t0 = time.perf_counter()
             result = run(exp, max_ticks=ticks)
             t1 = time.perf_counter()
