@@ -382,7 +382,10 @@ def test_a_missing_table_is_said_as_missing(tmp_path, capsys):
 
 # A real SIGINT, sent from the first import sim/__init__.py makes after installing its
 # handler: prepended to each program below.
+# The child starts with Python's own Ctrl-C handler whatever it inherits: a shell's
+# background job starts with SIGINT ignored, and Python then keeps it ignored.
 SIGINT_AT_SIM_IMPORT = ("import builtins, os, signal, sys\n"
+                        "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
                         "real = builtins.__import__\n"
                         "def hook(name, *args, **kwargs):\n"
                         "    if name == 'importlib' and "
