@@ -62,6 +62,9 @@ static int Tick_init(Tick *self, PyObject *args, PyObject *kwds) {
         PyErr_Format(PyExc_ValueError, "n must be 1..%d", NMAX);
         return -1;
     }
+    /* Everything is read and checked before the tick changes: a failed __init__ leaves
+     * a working tick as it was. */
+    double c[C_COUNT];
     PyObject *seq = PySequence_Fast(constants, "constants must be a sequence");
     if (seq == NULL) return -1;
     if (PySequence_Fast_GET_SIZE(seq) != C_COUNT) {
@@ -70,26 +73,37 @@ static int Tick_init(Tick *self, PyObject *args, PyObject *kwds) {
         return -1;
     }
     for (Py_ssize_t i = 0; i < C_COUNT; i++) {
-        self->c[i] = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(seq, i));
-        if (self->c[i] == -1.0 && PyErr_Occurred()) { Py_DECREF(seq); return -1; }
+        c[i] = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(seq, i));
+        if (c[i] == -1.0 && PyErr_Occurred()) { Py_DECREF(seq); return -1; }
     }
     Py_DECREF(seq);
-    if (self->have_rows) { PyBuffer_Release(&self->rows); self->have_rows = 0; }
-    if (PyObject_GetBuffer(rows, &self->rows, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0)
-        return -1;
-    self->have_rows = 1;
-    self->width = n + 1 + n + n * n + n + n + 1 + 1;
-    if (self->rows.itemsize != 8 || self->rows.format == NULL ||
-        strcmp(self->rows.format, "d") != 0 || self->rows.len == 0 ||
-        self->rows.len % (8 * self->width) != 0) {
+    Py_buffer view;
+    if (PyObject_GetBuffer(rows, &view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) return -1;
+    Py_ssize_t width = n + 1 + n + n * n + n + n + 1 + 1;
+    if (view.itemsize != 8 || view.format == NULL || strcmp(view.format, "d") != 0 ||
+        view.len == 0 || view.len % (8 * width) != 0) {
+        PyBuffer_Release(&view);
         PyErr_Format(PyExc_TypeError, "rows must be C-contiguous float64 rows of %zd",
-                     self->width);
+                     width);
         return -1;
     }
+    if (self->have_rows) PyBuffer_Release(&self->rows);
+    self->rows = view;
+    self->have_rows = 1;
     self->n = n;
-    self->last = self->rows.len / (8 * self->width) - 1;
+    self->width = width;
+    self->last = view.len / (8 * width) - 1;
+    memcpy(self->c, c, sizeof(c));
     reset_state(self);
     Py_CLEAR(self->row);
+    return 0;
+}
+
+/* A Tick made by __new__ alone has no lattice: its methods refuse rather than read
+ * nothing. */
+static int ready(Tick *self) {
+    if (self->have_rows) return 1;
+    PyErr_SetString(PyExc_ValueError, "the tick has no lattice (Tick.__init__ not run)");
     return 0;
 }
 
@@ -99,11 +113,13 @@ static void Tick_dealloc(Tick *self) {
     Py_TYPE(self)->tp_free((PyObject *)self);
 }
 
-/* ``Emrac._linear_weight``: w from ρ = ⟨ay⟩/⟨ay,lin⟩ (and wN beside it). */
+/* ``Emrac._linear_weight``: w from ρ = ⟨ay⟩/⟨ay,lin⟩ (and wN beside it); −1 with
+ * ZeroDivisionError set where the Python divides by ⟨ay,lin⟩ = 0 (a zero
+ * ``linear_share_min_accel``). */
 static double linear_weight(Tick *t, double vx, double vy, double r, double steering) {
     State *s = &t->s;
     const double *c = t->c;
-    int had = s->has_vy_prev;
+    int had = s->has_vy_prev != 0.0;
     double previous = s->vy_prev;
     s->vy_prev = vy;
     s->has_vy_prev = 1.0;
@@ -115,6 +131,10 @@ static double linear_weight(Tick *t, double vx, double vy, double r, double stee
     s->ay_mean = a * s->ay_mean + (1.0 - a) * ay;
     double lin = s->ay_lin_mean = a * s->ay_lin_mean + (1.0 - a) * ay_lin;
     if (fabs(lin) < c[C_MIN_ACCEL]) return s->linear_weight;
+    if (lin == 0.0) {
+        PyErr_SetString(PyExc_ZeroDivisionError, "float division by zero");
+        return -1.0;
+    }
     double rho = s->linear_share = s->ay_mean / lin;
     double w = (rho - c[C_SHARE_LOW]) / (c[C_SHARE_HIGH] - c[C_SHARE_LOW]);
     w = w < 0.0 ? 0.0 : (w > 1.0 ? 1.0 : w);
@@ -141,11 +161,16 @@ static PyObject *Tick_step(Tick *self, PyObject *const *args, Py_ssize_t nargs) 
         if (in[i] == -1.0 && PyErr_Occurred()) return NULL;
     }
     double vx = in[0], vy = in[1], r = in[2], steering = in[3], kappa = in[4];
+    if (!ready(self)) return NULL;
     State *s = &self->s;
     const double *c = self->c;
     Py_ssize_t n = self->n;
-    /* The lattice row nearest vx (``_lattice_index``). */
+    /* The lattice row nearest vx (``_lattice_index``; its int() refuses +inf). */
     double f = (vx - c[C_V0]) * c[C_INV_STEP] + 0.5;
+    if (isinf(f) && f > 0.0) {
+        PyErr_SetString(PyExc_OverflowError, "cannot convert float infinity to integer");
+        return NULL;
+    }
     Py_ssize_t i = 0;
     if (f > 0.0) i = f >= (double)self->last ? self->last : (Py_ssize_t)f;
     const double *row = (const double *)self->rows.buf + i * self->width;
@@ -175,6 +200,7 @@ static PyObject *Tick_step(Tick *self, PyObject *const *args, Py_ssize_t nargs) 
     for (Py_ssize_t k = 0; k < n; k++) xe[k] = xm[k] - x[k];
     for (Py_ssize_t k = 0; k < n; k++) ye += Ce[k] * xe[k];
     double w = c[C_WEIGHTED] != 0.0 ? linear_weight(self, vx, vy, r, steering) : 1.0;
+    if (w < 0.0) return NULL;
     double wye = w * ye * norm;
     double wn = s->switching_weight;
     double wnye = wn == w ? wye : wn * ye * norm;
@@ -223,11 +249,13 @@ static PyObject *Tick_step(Tick *self, PyObject *const *args, Py_ssize_t nargs) 
     PUT(s->dkr); PUT(s->linear_share); PUT(w);
 #undef PUT
     Py_XSETREF(self->row, out);
-    /* 5. Reference model, exact over the next period: xm ← Φ xm + Γ κref. */
+    /* 5. Reference model, exact over the next period: xm ← Φ xm + Γ κref. The Python's
+     * five-state product starts from its first term, its generic one from 0.0: they
+     * differ in the sign of a zero sum, which the record shows. */
     double next[NMAX];
     for (Py_ssize_t a = 0; a < n; a++) {
-        double sum = 0.0;
-        for (Py_ssize_t b = 0; b < n; b++) sum += Phi[a * n + b] * xm[b];
+        double sum = n == 5 ? Phi[a * n] * xm[0] : 0.0;
+        for (Py_ssize_t b = n == 5 ? 1 : 0; b < n; b++) sum += Phi[a * n + b] * xm[b];
         next[a] = sum + Gamma[a] * kappa;
     }
     memcpy(xm, next, sizeof(double) * n);
@@ -255,22 +283,26 @@ static PyObject *list_of(const double *v, Py_ssize_t n) {
 #define STATE_SIZE (sizeof(State) / sizeof(double))
 
 static PyObject *Tick_state(Tick *self, PyObject *unused) {
+    if (!ready(self)) return NULL;
     return list_of((const double *)&self->s, STATE_SIZE);
 }
 
 static PyObject *Tick_load(Tick *self, PyObject *state) {
+    if (!ready(self)) return NULL;
     PyObject *seq = PySequence_Fast(state, "state must be a sequence");
     if (seq == NULL) return NULL;
     if ((size_t)PySequence_Fast_GET_SIZE(seq) != STATE_SIZE) {
         Py_DECREF(seq);
         return PyErr_Format(PyExc_ValueError, "a state of %zu values expected", STATE_SIZE);
     }
-    double *v = (double *)&self->s;
+    State loaded;  /* all or nothing: a bad item leaves the state as it was */
+    double *v = (double *)&loaded;
     for (size_t k = 0; k < STATE_SIZE; k++) {
         v[k] = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(seq, k));
         if (v[k] == -1.0 && PyErr_Occurred()) { Py_DECREF(seq); return NULL; }
     }
     Py_DECREF(seq);
+    self->s = loaded;
     Py_RETURN_NONE;
 }
 

@@ -32,7 +32,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import lru_cache
-from operator import mul, sub
+from operator import sub
 from typing import Any
 
 import numpy as np
@@ -140,6 +140,15 @@ def _record_shapes(n: int) -> dict[str, tuple[int, ...]]:
             "linear_weight": ()}
 
 
+def _dot(a: list, b: list) -> float:
+    """Σ a·b, added left to right from 0.0: the order the compiled tick keeps (``sum()``
+    of floats is compensated from Python 3.12 on, which the C would not match)."""
+    total = 0.0
+    for ai, bi in zip(a, b, strict=True):
+        total += ai * bi
+    return total
+
+
 def _propagate(phi: list, gamma: list, xm: list, kappa: float, n: int) -> list:
     """xm ← Φ xm + Γ κref, with Φ row-major.
 
@@ -153,7 +162,7 @@ def _propagate(phi: list, gamma: list, xm: list, kappa: float, n: int) -> list:
                 p[10] * m0 + p[11] * m1 + p[12] * m2 + p[13] * m3 + p[14] * m4 + g[2] * kappa,
                 p[15] * m0 + p[16] * m1 + p[17] * m2 + p[18] * m3 + p[19] * m4 + g[3] * kappa,
                 p[20] * m0 + p[21] * m1 + p[22] * m2 + p[23] * m3 + p[24] * m4 + g[4] * kappa]
-    return [sum(map(mul, phi[r * n:(r + 1) * n], xm)) + gamma[r] * kappa for r in range(n)]
+    return [_dot(phi[r * n:(r + 1) * n], xm) + gamma[r] * kappa for r in range(n)]
 
 
 # The state the compiled tick keeps, read through ``Emrac.__getattr__``.
@@ -217,6 +226,10 @@ class Emrac:
     so the same commands bit for bit, at a fraction of the cost in the closed loop); its
     state is then read from the compiled tick. The vectors are exposed as arrays for
     inspection.
+
+    The settings (``gains``, ``params``, ``period``, ``adapt``) are read when the
+    controller is built: the compiled tick holds them as constants. To try other settings
+    build another controller.
     """
 
     name = "emrac"
@@ -263,8 +276,10 @@ class Emrac:
         # The compiled tick, on the same lattice and constants (not for a subclass that
         # changes the Python tick: it would not run).
         self._tick = None
-        if self.compiled and type(self)._step_python is Emrac._step_python and \
-                type(self)._linear_weight is Emrac._linear_weight:
+        cls = type(self)
+        if self.compiled and cls._step_python is Emrac._step_python and \
+                cls._linear_weight is Emrac._linear_weight and \
+                cls._lattice_index is Emrac._lattice_index:
             self._tick = _law.Tick(packed, self.n, self._law_constants())
 
     def _law_constants(self) -> tuple[float, ...]:
@@ -319,8 +334,13 @@ class Emrac:
             return getattr(tick, name)
         raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
-    def __getstate__(self) -> dict:  # the compiled tick is rebuilt, its state carried
+    def __getstate__(self) -> dict:
+        """The settings and the state: the design schedule and its lattice (megabytes,
+        derived from the settings) and the compiled tick are rebuilt on loading, through
+        the caches the controllers of one process share; the tick's state is carried."""
         state = self.__dict__.copy()
+        for derived in ("schedule", "_rows", "_bounds"):
+            del state[derived]
         tick = state.pop("_tick", None)
         if tick is not None:
             state["_tick_state"] = tick.state()
@@ -329,9 +349,9 @@ class Emrac:
     def __setstate__(self, state: dict) -> None:
         saved = state.pop("_tick_state", None)
         self.__dict__.update(state)
-        self._tick = None
+        self.schedule = cached_schedule(self.params, self.period, self.weights)
+        self._prepare_tables()
         if saved is not None:
-            self._prepare_tables()
             self._tick.load(saved)
 
     def _step_python(self, m: Measurement) -> float:
@@ -349,7 +369,7 @@ class Emrac:
         xm = self._xm
         # 2.–3. Model-following error and adaptation, weighted by how linear the car is.
         xe = list(map(sub, xm, x))
-        ye = sum(map(mul, Ce, xe))
+        ye = _dot(Ce, xe)
         w = self._linear_weight(m) if self._weighted else 1.0
         # The adaptation's error: weighted, and normalised above vn (norm is 1 below it);
         # the switching action's with its own weight wN (= w below the upper side).
@@ -381,7 +401,7 @@ class Emrac:
         KR = KR0 + self.delta_reference_gain + by * kappa
         phi = self.switching_gain * ye / (abs(ye) + g.switching_width)
         # 4. Output with amplitude and rate saturation.
-        u = sum(map(mul, K, x)) + KR * kappa + phi
+        u = _dot(K, x) + KR * kappa + phi
         u, self.saturated = saturate_steering(u, self.u, self._limit, self._max_step)
         # 5. Reference model, exact over the next period: xm ← Φ xm + Γ κref.
         self._xm = _propagate(Phi, Gamma, xm, kappa, n)

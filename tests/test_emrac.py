@@ -9,7 +9,7 @@ import sys
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from linear_plant import corner_profile, simulate
 
@@ -326,6 +326,8 @@ _TICK = st.tuples(st.floats(-2.0, 40.0), st.floats(-0.5, 0.5), st.floats(-0.3, 0
 
 
 @settings(deadline=None, max_examples=150)  # the first design per actuator takes a while
+@example(ticks=[(5.0, -0.0, -0.0, -0.0, -0.0)], actuator="lag", adapt=True,
+         shares=(0.8, 0.9, 1.6, 1.8), alpha=0.0, vn=0.0)  # zero sums: their signs
 @given(st.lists(_TICK, min_size=1, max_size=60),
        st.sampled_from(["lag", "pade", "none"]), st.booleans(),
        st.sampled_from([(0.8, 0.9, 1.6, 1.8), (0.8, 0.9, 1.6, 0.0), (0.0, 0.0, 1.6, 1.8)]),
@@ -410,3 +412,71 @@ def test_a_compiled_controller_pickles_mid_run_and_goes_on_alike():
     for _ in range(50):
         assert _bits([copy.step(m)]) == _bits([ctrl.step(m)])
     assert _state_of(copy) == _state_of(ctrl)
+
+
+def _linear_share_pair(**gains) -> tuple[Emrac, Emrac]:
+    g = emrac.AdaptationGains(**gains)
+    return Emrac(NOMINAL, gains=g), Emrac(NOMINAL, gains=g, compiled=False)
+
+
+@pytest.mark.parametrize("min_accel", [0.0, 1e-3, 0.5])
+def test_the_compiled_tick_judges_the_linear_share_at_any_threshold_as_python(min_accel):
+    """Straight running (⟨ay,lin⟩ = 0 exactly) then a corner: with the threshold at 0 the
+    Python divides by zero, and the compiled tick raises the same error at the same point
+    of the tick (the state changed alike up to it); above 0 both keep w and go on."""
+    pair = _linear_share_pair(linear_share_min_accel=min_accel)
+    m = emrac.Measurement(vx=20.0)
+    outcomes = []
+    for ctrl in pair:
+        errors = []
+        for k in range(40):
+            m.vy, m.yaw_rate, m.steering = (0.0, 0.0, 0.0) if k < 20 else (0.01, 0.05, 0.02)
+            m.reference_curvature = 0.0 if k < 20 else 0.002
+            try:
+                ctrl.step(m)
+            except ZeroDivisionError:
+                errors.append(k)
+        outcomes.append((errors, _state_of(ctrl)))
+    assert outcomes[0] == outcomes[1]
+    assert outcomes[0][0] == (list(range(1, 20)) if min_accel == 0.0 else [])
+
+
+def test_the_compiled_tick_refuses_an_infinite_speed_as_python():
+    for ctrl in _linear_share_pair():
+        with pytest.raises(OverflowError):
+            ctrl.step(emrac.Measurement(vx=math.inf))
+        assert ctrl.u == 0.0 and not ctrl.x.any()  # refused before the tick changed
+
+
+def test_the_compiled_tick_is_never_left_half_built():
+    """A Tick made without __init__ refuses to step; a failed __init__ or load leaves a
+    working tick as it was."""
+    from emrac import _law
+
+    with pytest.raises(ValueError, match="no lattice"):
+        _law.Tick.__new__(_law.Tick).step(10.0, 0.0, 0.0, 0.0, 0.0)
+    compiled, python = _linear_share_pair()
+    m = emrac.Measurement(vx=15.0, vy=0.02, yaw_rate=0.01, reference_curvature=0.004)
+    for _ in range(30):
+        compiled.step(m), python.step(m)
+    tick = compiled._tick
+    with pytest.raises(TypeError):
+        tick.__init__(np.zeros((3, 2), dtype=np.float32), compiled.n,
+                      compiled._law_constants())
+    with pytest.raises(ValueError):
+        tick.__init__(np.zeros((3, 2)), compiled.n, compiled._law_constants()[:-1])
+    saved = tick.state()
+    with pytest.raises(TypeError):
+        tick.load([*saved[:-1], "not a number"])
+    assert tick.state() == saved
+    for _ in range(30):
+        assert _bits([compiled.step(m)]) == _bits([python.step(m)])
+
+
+def test_a_pickled_controller_rebuilds_its_lattice_rather_than_carrying_it():
+    import pickle
+
+    ctrl = Emrac(NOMINAL)
+    assert len(pickle.dumps(ctrl)) < 200_000  # the lattice alone is megabytes
+    python = pickle.loads(pickle.dumps(Emrac(NOMINAL, compiled=False)))
+    assert python._tick is None and python._rows is ctrl._rows

@@ -241,8 +241,9 @@ def test_the_compiled_filter_step_is_the_python_step_bit_for_bit(scenario, overr
     """A run's own readings (RTK at 50 ms, GNSS at 100 ms latency, and at 300 ms: older
     than the sample period, so the ring must reach back past the last sample; the wheels
     a tick or two late) through the compiled step and through the Python it replaced: the
-    same estimate, state and covariance every tick."""
+    same estimate, state and covariance every tick, across a pickling mid-run."""
     import copy
+    import pickle
 
     exp = Experiment.build(load_scenario(scenario, overrides))
     readings, step = [], exp.estimator.step
@@ -259,10 +260,28 @@ def test_the_compiled_filter_step_is_the_python_step_bit_for_bit(scenario, overr
     compiled.reset(readings[0])
     python.reset(readings[0])
     reference = _ReferenceStep(python)
-    for r in readings:
+    for k, r in enumerate(readings):
+        if k == len(readings) // 2:  # mid-run, its ring full: a copy goes on alike
+            compiled = pickle.loads(pickle.dumps(compiled))
         assert compiled.step(r) == reference.step(r)
         assert compiled.state.tobytes() == python.state.tobytes()
         assert compiled.covariance.tobytes() == python.covariance.tobytes()
+
+
+@pytest.mark.parametrize("age", [math.nan, math.inf, -0.01])
+def test_the_compiled_filter_step_refuses_an_impossible_localisation_age(age):
+    """Before it changes anything: the estimate and covariance stay as they were."""
+    from sim.sensing.sensors import Readings
+
+    ekf = Experiment.build(load_scenario("gaydon-sensors")).estimator
+    ekf.reset(Readings(x=3.0, y=4.0, yaw=0.5, wheel_speeds=(30.0,) * 4))
+    before = ekf.state.tobytes(), ekf.covariance.tobytes()
+    with pytest.raises(ValueError, match="position_age"):
+        ekf.step(Readings(x=3.1, y=4.0, yaw=0.5, position_age=age,
+                          wheel_speeds=(30.0,) * 4))
+    assert (ekf.state.tobytes(), ekf.covariance.tobytes()) == before
+    huge = Readings(x=3.1, y=4.0, yaw=0.5, position_age=1e300, wheel_speeds=(30.0,) * 4)
+    assert all(map(math.isfinite, ekf.step(huge)))  # older than the ring: its oldest pose
 
 
 def test_the_filter_pickles_and_copies_with_its_compiled_part_rebound():

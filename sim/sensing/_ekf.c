@@ -1,6 +1,6 @@
-/* The EKF's arithmetic (sim/sensing/estimators.py), compiled: on 7 × 7 matrices numpy's
- * per-call overhead was most of the filter's cost (some twenty calls a tick), and the
- * Jacobian's item writes most of the rest.
+/* The EKF's tick (sim/sensing/estimators.py), compiled: on 7 × 7 matrices numpy's
+ * per-call overhead was most of the filter's cost (some twenty calls a tick), the
+ * Jacobian's item writes and the Python of the step itself most of the rest.
  * predict(P, F, Q): P ← F·P·Fᵀ + Q; update(P, z, i, j, innovation, variance): the scalar
  * update by a measurement of z[i] (+ z[j] when j ≥ 0); single_track(z, P, F, Q, params,
  * delta, ax): the whole prediction of the single-track filter (state, Jacobian,
@@ -330,26 +330,35 @@ static PyObject *Filter_step(Filter *self, PyObject *r) {
         Py_DECREF(seq);
         vx_wheels = sum * 0.25 * k[WHEEL_RADIUS];
     }
+    double age = 0.0, x = 0.0, y = 0.0, yaw = 0.0;  /* read first: a bad one changes nothing */
+    if (position_new) {
+        if (read_double(r, R_POSITION_AGE, &age) < 0 || read_double(r, R_X, &x) < 0 ||
+            read_double(r, R_Y, &y) < 0 || read_double(r, R_YAW, &yaw) < 0)
+            return NULL;
+        if (!(isfinite(age) && age >= 0.0)) {
+            PyErr_SetString(PyExc_ValueError, "position_age must be finite and >= 0 s");
+            return NULL;
+        }
+    }
     double *z = self->v.z.buf, *P = self->v.P.buf;
     predict_single_track(z, P, self->v.F.buf, self->v.Q.buf, self->v.par.buf, steering, ax);
     if (ring_append(self, z + 3) < 0) return NULL;
     if (imu_new) scalar_update(P, z, N_STATE, 2, 6, gyro - (z[2] + z[6]), k[R_GYRO]);
     if (wheels_new) scalar_update(P, z, N_STATE, 0, -1, vx_wheels - z[0], k[R_WHEELS]);
     if (position_new) {
-        double age, x, y, yaw;
-        if (read_double(r, R_POSITION_AGE, &age) < 0 || read_double(r, R_X, &x) < 0 ||
-            read_double(r, R_Y, &y) < 0 || read_double(r, R_YAW, &yaw) < 0)
-            return NULL;
-        double ticks = nearbyint(age / ((const double *)self->v.par.buf)[T_]);
-        Py_ssize_t lag = ticks > 0.0 ? (Py_ssize_t)ticks : 0;
-        const double *past = ring_at(self, lag < self->count ? self->count - 1 - lag : 0);
+        /* The tick the sample was taken at: ``age`` in whole ticks (rounded half to
+         * even, as Python's round), the oldest pose where the ring is shorter. Counted
+         * in double: a huge age must not overflow the index. */
+        double lag = nearbyint(age / ((const double *)self->v.par.buf)[T_]);
+        const double *past = ring_at(
+            self, lag < (double)self->count ? self->count - 1 - (Py_ssize_t)lag : 0);
         double px = past[0], py = past[1], ppsi = past[2];
         scalar_update(P, z, N_STATE, 3, -1, x - px, k[R_POSITION]);
         scalar_update(P, z, N_STATE, 4, -1, y - py, k[R_POSITION]);
         scalar_update(P, z, N_STATE, 5, -1, wrap(yaw - ppsi), k[R_HEADING]);
         z[5] = wrap(z[5]);
-        Py_ssize_t keep = 2 * lag + 2;
-        if (self->count > keep) {
+        if ((double)self->count > 2.0 * lag + 2.0) {  /* keep the last 2·lag + 2 */
+            Py_ssize_t keep = 2 * (Py_ssize_t)lag + 2;
             self->start = (self->start + self->count - keep) % self->cap;
             self->count = keep;
         }
@@ -387,10 +396,20 @@ static PyObject *Filter_load_ring(Filter *self, PyObject *args) {
     if (seq == NULL) return NULL;
     self->start = self->count = 0;
     for (Py_ssize_t i = 0; i < PySequence_Fast_GET_SIZE(seq); i++) {
+        PyObject *item = PySequence_Fast(PySequence_Fast_GET_ITEM(seq, i),
+                                         "each pose must be a sequence (X, Y, psi)");
+        if (item == NULL) { Py_DECREF(seq); return NULL; }
         double pose[3];
-        if (!PyArg_ParseTuple(PySequence_Fast_GET_ITEM(seq, i), "ddd", &pose[0], &pose[1],
-                              &pose[2]) || ring_append(self, pose) < 0) {
+        int ok = PySequence_Fast_GET_SIZE(item) == 3;
+        if (!ok) PyErr_SetString(PyExc_ValueError, "each pose must hold 3 values (X, Y, psi)");
+        for (int k = 0; ok && k < 3; k++) {
+            pose[k] = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(item, k));
+            ok = !(pose[k] == -1.0 && PyErr_Occurred());
+        }
+        Py_DECREF(item);
+        if (!ok || ring_append(self, pose) < 0) {
             Py_DECREF(seq);
+            self->start = self->count = 0;
             return NULL;
         }
     }
