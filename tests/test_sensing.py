@@ -459,10 +459,10 @@ def test_without_sigma_modification_emracs_gains_drift_on_noisy_measurements():
     grows 1.6× over the seven laps, converging, noise or not). Lap 1 is the warm-up: ΔK
     starts at 0 and σ's time constant is 1/σ = 20 s, 0.4 of a lap (on ideal sensors the
     default's lap 2 is its lap 7 within 0.1 %). From lap 2 to the last lap completed
-    (σ = 0 spins in the seventh: its sixth), with σ = 0 and no switching action the
-    share grows lap after lap, to at least 2× lap 2's; with the defaults every lap's
-    stays within 10 % of lap 2's (σ's leak towards the design holds it: removing the
-    leak from the law fails this)."""
+    (σ = 0 may spin in the seventh on some seeds: then its sixth), with σ = 0 and no
+    switching action the share grows lap after lap, to at least 2× lap 2's; with the
+    defaults every lap's stays within 10 % of lap 2's (σ's leak towards the design holds
+    it: removing the leak from the law fails this)."""
     ideal = ('sensors.preset="ideal"', 'estimator.mode="truth"')
     bare = ("adaptation.leakage=0", "adaptation.switching_rate=0")
 
